@@ -1,0 +1,1 @@
+"""Cascade level: chain config, Pinocchio model, OSQP resolver, chain runtime, MeshCat, CLI."""

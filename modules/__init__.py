@@ -1,0 +1,1 @@
+"""Module level: one bellows tilt module (geometry, physics, twin, calibration, control)."""

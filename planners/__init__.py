@@ -1,0 +1,1 @@
+"""Planning level: trajectories in task and joint space, time scaling, stiffness ramps."""
