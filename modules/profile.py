@@ -75,7 +75,7 @@ class BellowsParams:
     material_stiffness_n_per_m: float = 20.0
     damping_n_s_per_m: float = 60.0
     fitting_length_m: float = 0.008
-    friction_force_n: float = 1.7
+    friction_force_n: float = 2.1
     friction_presliding_n_per_m: float = 4000.0
     creep_stiffness_n_per_m: float = 150.0
     creep_time_s: float = 4.0
