@@ -237,7 +237,8 @@ class ModuleProfile:
         angles = np.radians(self.bellows_angles_deg)
         points = np.c_[np.cos(angles), np.sin(angles)]
         # Twice the triangle area of the unit-circle points: zero when collinear/coincident.
-        area2 = abs(np.cross(points[1] - points[0], points[2] - points[0]))
+        u, w = points[1] - points[0], points[2] - points[0]
+        area2 = abs(u[0] * w[1] - u[1] * w[0])
         _require(area2 > 0.2, "bellows_angles_deg", self.bellows_angles_deg,
                  "bellows are (nearly) collinear or coincident; they must span the plate")
         # The three bellows must surround the joint, or pushing cannot tilt both ways.

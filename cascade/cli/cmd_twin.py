@@ -14,7 +14,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     actions.required = True
     report = actions.add_parser(
         "report", help="measure tilt extremes, step response, slow return and hysteresis")
-    report.add_argument("--profile", default="pneutrunk", help="module profile name")
+    source = report.add_mutually_exclusive_group()
+    source.add_argument("--profile", default="pneutrunk", help="built-in module profile name")
+    source.add_argument("--profile-file", metavar="YAML",
+                        help="profile YAML file (a base profile plus overrides)")
     report.add_argument("--grid-step-bar", type=float, default=0.25,
                         help="pressure grid step of the tilt-extremes search [bar]")
     report.add_argument("--json", action="store_true", help="print one JSON object")
@@ -25,11 +28,12 @@ def run_report(args: argparse.Namespace) -> int:
     """Run ``cascade twin report``."""
     from modules.errors import InvalidInputError
     from modules.profile import get_profile
+    from modules.profile_io import load_profile
     from modules.twin_report import PAPER_TILT_EXTREMES_DEG, measure_twin
 
     if not 0.01 <= args.grid_step_bar <= 5.0:
         raise InvalidInputError("--grid-step-bar", "must be within 0.01..5 bar")
-    profile = get_profile(args.profile)
+    profile = load_profile(args.profile_file) if args.profile_file else get_profile(args.profile)
     bar = progress_bar(1, "tilt extremes", enabled=not args.json)
 
     def progress(done: int, total: int) -> None:
