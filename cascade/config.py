@@ -1,0 +1,427 @@
+"""YAML chain configuration: strict, frozen pydantic v2 models and a line-aware loader.
+
+A chain file describes the modules (a count, or an explicit list), each module's profile,
+feed-forward model, stiffness and adapter, the loop rates, the resolver's weights and limits,
+the tool offset and an optional payload. Degrees appear only here and on the CLI; every
+name carries its unit. Example (``examples/chain_3.yaml``)::
+
+    name: pneutrunk_3
+    module_count: 3
+    module_defaults: {profile: pneutrunk, feedforward: default, stiffness_bar: 9.0}
+    rates: {task_rate_hz: 50, control_rate_hz: 100, physics_rate_hz: 1000}
+    tool_offset_m: [0.0, 0.0, 0.05]
+
+Feed-forward model per module: ``default`` (the model shipped for the profile), ``twin``
+(calibrated from the digital twin and cached, see :mod:`cascade.model`), or a JSON model
+file whose path is relative to the YAML file.
+
+:func:`load_config` raises :class:`cascade.errors.ConfigError` naming ``file:line``, the
+field path (``modules[2].stiffness_bar``) and what was expected.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import yaml
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
+
+from cascade.errors import ConfigError
+from modules.profile import available_profiles
+
+FF_DEFAULT = "default"
+FF_TWIN = "twin"
+
+_STRICT = ConfigDict(strict=True, extra="forbid", frozen=True)
+Vec3 = Annotated[tuple[float, float, float], Field(strict=False)]
+Range = Annotated[tuple[float, float], Field(strict=False)]
+
+
+class ModuleConfig(BaseModel):
+    """One module of the chain.
+
+    Attributes:
+        profile: Registered module profile name (``modules.profile.available_profiles``).
+        feedforward: ``"default"``, ``"twin"`` or a model file relative to the YAML file
+            (stored resolved to an absolute path after validation).
+        stiffness_bar: Preferred aggregate pressure ``P_agr`` [bar].
+        adapter: Hardware adapter (``"sim"``: the simulated twin).
+        tilt_limits_x_deg: Optional narrower ``alpha_x`` range (min, max) [deg].
+        tilt_limits_y_deg: Optional narrower ``alpha_y`` range (min, max) [deg].
+    """
+
+    model_config = _STRICT
+
+    profile: str = "pneutrunk"
+    feedforward: str = FF_DEFAULT
+    stiffness_bar: float = Field(default=9.0, gt=0.0, le=15.0)
+    adapter: Literal["sim"] = "sim"
+    tilt_limits_x_deg: Range | None = None
+    tilt_limits_y_deg: Range | None = None
+
+    @field_validator("profile")
+    @classmethod
+    def _known_profile(cls, value: str) -> str:
+        if value not in available_profiles():
+            raise ValueError(f"unknown module profile '{value}'; expected one of "
+                             f"{', '.join(available_profiles())}")
+        return value
+
+    @field_validator("feedforward")
+    @classmethod
+    def _model_file_exists(cls, value: str, info: ValidationInfo) -> str:
+        if value in (FF_DEFAULT, FF_TWIN):
+            return value
+        base = (info.context or {}).get("base_dir", Path.cwd())
+        path = Path(value) if Path(value).is_absolute() else Path(base) / value
+        if not path.is_file():
+            raise ValueError(f"feed-forward model file '{value}' does not exist (looked for "
+                             f"{path}); expected 'default', 'twin' or an existing JSON file")
+        return str(path.resolve())
+
+    @field_validator("tilt_limits_x_deg", "tilt_limits_y_deg")
+    @classmethod
+    def _ordered_range(cls, value: tuple[float, float] | None) -> tuple[float, float] | None:
+        if value is not None and not (math.isfinite(value[0]) and math.isfinite(value[1])
+                                      and value[0] < 0.0 < value[1]):
+            raise ValueError("expected (min, max) in degrees with min < 0 < max")
+        return value
+
+
+class ModuleDefaults(ModuleConfig):
+    """Values every module of ``module_count`` (or every list entry) starts from."""
+
+
+class RatesConfig(BaseModel):
+    """Loop rates.
+
+    Attributes:
+        task_rate_hz: Resolver (task-space) rate [Hz].
+        control_rate_hz: Per-module FFvI controller rate [Hz].
+        physics_rate_hz: Twin integration rate [Hz] (an integer multiple of the control rate).
+    """
+
+    model_config = _STRICT
+
+    task_rate_hz: float = Field(default=50.0, gt=0.0)
+    control_rate_hz: float = Field(default=100.0, gt=0.0)
+    physics_rate_hz: float = Field(default=1000.0, gt=0.0, le=100_000.0)
+
+    @model_validator(mode="after")
+    def _ordered(self) -> RatesConfig:
+        if not self.task_rate_hz <= self.control_rate_hz <= self.physics_rate_hz:
+            raise ValueError("expected task_rate_hz <= control_rate_hz <= physics_rate_hz")
+        ratio = self.physics_rate_hz / self.control_rate_hz
+        if abs(ratio - round(ratio)) > 1e-9:
+            raise ValueError("physics_rate_hz must be an integer multiple of control_rate_hz")
+        return self
+
+
+class ResolverWeights(BaseModel):
+    """Cost weights of the resolver QP (DESIGN 4.3).
+
+    Attributes:
+        position_per_m: Weight of the tip position error [1/m].
+        orientation_per_rad: Weight of the orientation / pointing error [1/rad].
+        damping: Levenberg-Marquardt damping on the tilt step, scaled by the squared
+            weighted error [1].
+        regularisation: Constant Tikhonov term on the tilt step [1/rad^2].
+        posture_per_rad: Pull of the tilts towards zero (redundancy resolution) [1/rad].
+        stiffness_per_bar: Pull of ``P_agr`` towards each module's ``stiffness_bar`` [1/bar].
+    """
+
+    model_config = _STRICT
+
+    position_per_m: float = Field(default=1.0, gt=0.0)
+    orientation_per_rad: float = Field(default=0.2, ge=0.0)
+    damping: float = Field(default=1e-3, ge=0.0)
+    regularisation: float = Field(default=1e-8, gt=0.0)
+    posture_per_rad: float = Field(default=1e-3, ge=0.0)
+    stiffness_per_bar: float = Field(default=1e-3, ge=0.0)
+
+
+class ResolverLimits(BaseModel):
+    """Step bounds, safety margins and the load rule of the resolver.
+
+    Attributes:
+        max_step_tilt_deg: Bound of one iteration's tilt change per joint [deg].
+        max_step_stiffness_bar: Bound of one iteration's ``P_agr`` change [bar].
+        pressure_min_bar: Lowest allowed bellows pressure [bar].
+        pressure_max_bar: Highest allowed bellows pressure [bar] (at most the regulator's
+            working maximum).
+        max_gravity_sag_deg: Largest static sag gravity may cause on a module at its
+            ``P_agr``: sets the load-dependent minimum ``P_agr`` [deg].
+    """
+
+    model_config = _STRICT
+
+    max_step_tilt_deg: float = Field(default=6.0, gt=0.0, le=45.0)
+    max_step_stiffness_bar: float = Field(default=3.0, gt=0.0)
+    pressure_min_bar: float = Field(default=0.0, ge=0.0)
+    pressure_max_bar: float = Field(default=5.0, gt=0.0)
+    max_gravity_sag_deg: float = Field(default=2.0, gt=0.0)
+
+    @model_validator(mode="after")
+    def _pressure_band(self) -> ResolverLimits:
+        if not self.pressure_min_bar < self.pressure_max_bar:
+            raise ValueError("expected pressure_min_bar < pressure_max_bar")
+        return self
+
+
+class ResolverConfig(BaseModel):
+    """Resolver settings.
+
+    Attributes:
+        weights: Cost weights.
+        limits: Step bounds and limits.
+        position_tolerance_mm: Converged when the position error is below this [mm].
+        orientation_tolerance_deg: ... and the orientation error below this [deg].
+        max_iterations: Iteration cap per goal.
+    """
+
+    model_config = _STRICT
+
+    weights: ResolverWeights = ResolverWeights()
+    limits: ResolverLimits = ResolverLimits()
+    position_tolerance_mm: float = Field(default=0.01, gt=0.0)
+    orientation_tolerance_deg: float = Field(default=0.005, gt=0.0)
+    max_iterations: int = Field(default=60, ge=1, le=10_000)
+
+
+class PayloadConfig(BaseModel):
+    """A point mass on the tool frame.
+
+    Attributes:
+        mass_kg: Mass [kg].
+        offset_m: Centre of mass in the tool frame [m].
+    """
+
+    model_config = _STRICT
+
+    mass_kg: float = Field(ge=0.0, le=100.0)
+    offset_m: Vec3 = (0.0, 0.0, 0.0)
+
+
+class ViewerConfig(BaseModel):
+    """MeshCat options.
+
+    Attributes:
+        enabled: Open a MeshCat viewer when running.
+        trail: Draw the tip's trail.
+        trail_length: Number of trail points kept.
+    """
+
+    model_config = _STRICT
+
+    enabled: bool = False
+    trail: bool = True
+    trail_length: int = Field(default=500, ge=1)
+
+
+class ChainConfig(BaseModel):
+    """A validated chain configuration.
+
+    Exactly one of ``module_count`` (every module takes ``module_defaults``) or ``modules``
+    (explicit list, each entry overriding ``module_defaults``) is given; after validation
+    :attr:`modules` always holds the full list.
+
+    Attributes:
+        name: Robot name (URDF).
+        module_count: Number of identical modules (>= 1).
+        module_defaults: Per-module values applied before each entry's own.
+        modules: The modules, base to tip.
+        rates: Loop rates.
+        resolver: Resolver settings.
+        tool_offset_m: Tool frame ``tip`` in the last top plate [m].
+        payload: Tip payload.
+        viewer: MeshCat options.
+        calibration_cache_dir: Where ``twin`` calibrations are cached (relative to the YAML
+            file); ``None`` uses the calibration's default.
+        source: The YAML file this came from (``None`` for built-in configs).
+    """
+
+    model_config = _STRICT
+
+    name: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_\-]+$")
+    module_count: int | None = Field(default=None, ge=1, le=200)
+    module_defaults: ModuleDefaults = ModuleDefaults()
+    modules: tuple[ModuleConfig, ...] = Field(default=(), strict=False)
+    rates: RatesConfig = RatesConfig()
+    resolver: ResolverConfig = ResolverConfig()
+    tool_offset_m: Vec3 = (0.0, 0.0, 0.0)
+    payload: PayloadConfig = PayloadConfig(mass_kg=0.0)
+    viewer: ViewerConfig = ViewerConfig()
+    calibration_cache_dir: str | None = None
+    source: str | None = None
+
+    @model_validator(mode="before")
+    @classmethod
+    def _expand_modules(cls, data: Any) -> Any:
+        if not isinstance(data, dict):
+            return data
+        has_count = data.get("module_count") is not None
+        has_list = "modules" in data
+        if has_count == has_list:
+            raise ValueError("expected exactly one of 'module_count' (an integer >= 1) or "
+                             "'modules' (a list of module entries)")
+        defaults = data.get("module_defaults", {})
+        if not isinstance(defaults, dict):
+            return data  # the field validator reports the wrong type
+        out = dict(data)
+        if has_count:
+            count = data["module_count"]
+            if isinstance(count, int) and not isinstance(count, bool) and 1 <= count <= 200:
+                out["modules"] = [dict(defaults) for _ in range(count)]
+        elif isinstance(data["modules"], list):
+            if not data["modules"]:
+                raise ValueError("'modules' must list at least one module")
+            out["modules"] = [{**defaults, **m} if isinstance(m, dict) else m
+                              for m in data["modules"]]
+        return out
+
+    @property
+    def module_total(self) -> int:
+        """Number of modules of the chain."""
+        return len(self.modules)
+
+
+def default_config() -> ChainConfig:
+    """The built-in chain: three ``pneutrunk`` modules with their shipped feed-forward model."""
+    return ChainConfig(name="pneutrunk_3", module_count=3)
+
+
+# -- loading ----------------------------------------------------------------------------------
+
+
+def _to_python(node: yaml.Node, path: tuple, lines: dict[tuple, int]) -> Any:
+    """Plain Python data from a composed YAML node, recording the line of every path."""
+    lines[path] = node.start_mark.line + 1
+    if isinstance(node, yaml.MappingNode):
+        out: dict = {}
+        for key_node, value_node in node.value:
+            key = yaml.safe_load(yaml.serialize(key_node)) if key_node.tag != \
+                "tag:yaml.org,2002:str" else key_node.value
+            if key in out:
+                raise ConfigError("", key_node.start_mark.line + 1, _dotted(path + (key,)),
+                                  "duplicate key")
+            out[key] = _to_python(value_node, path + (key,), lines)
+            lines[path + (key,)] = key_node.start_mark.line + 1
+        return out
+    if isinstance(node, yaml.SequenceNode):
+        return [_to_python(v, path + (i,), lines) for i, v in enumerate(node.value)]
+    return yaml.safe_load(yaml.serialize(node))
+
+
+def _dotted(loc: tuple) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            out += ("." if out else "") + str(part)
+    return out
+
+
+def _line_of(loc: tuple, lines: dict[tuple, int]) -> int | None:
+    for cut in range(len(loc), -1, -1):
+        if loc[:cut] in lines:
+            return lines[loc[:cut]]
+    return None
+
+
+def _describe(error: dict) -> str:
+    kind = error["type"]
+    if kind == "missing":
+        return "required field is missing"
+    if kind == "extra_forbidden":
+        return "unknown field"
+    msg = error["msg"].removeprefix("Value error, ")
+    given = error.get("input")
+    if kind.endswith("_type") or kind.endswith("_parsing"):
+        return f"{msg} (got {type(given).__name__} {given!r})"
+    if isinstance(given, (int, float, str)) and not isinstance(given, bool):
+        return f"{msg} (got {given!r})"
+    return msg
+
+
+def _clean_loc(loc: tuple) -> tuple:
+    # pydantic inserts union member names (e.g. 'int') into locations; drop those.
+    return tuple(p for p in loc if not (isinstance(p, str) and p in ("int", "float", "str",
+                                                                     "none", "tuple")))
+
+
+def parse_config(text: str, source: str = "<string>",
+                 base_dir: Path | None = None) -> ChainConfig:
+    """Validate YAML text as a chain configuration.
+
+    Args:
+        text: YAML document.
+        source: Name used in error messages (the file path).
+        base_dir: Directory relative model files are resolved against (default: cwd).
+
+    Raises:
+        ConfigError: On YAML syntax errors and on every validation failure, with
+            ``file:line``, the field path and what was expected.
+    """
+    try:
+        node = yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark
+        raise ConfigError(source, mark.line + 1 if mark else None, "",
+                          f"invalid YAML: {exc.problem}") from None
+    if node is None:
+        raise ConfigError(source, 1, "", "empty file; expected a mapping of chain settings")
+    lines: dict[tuple, int] = {}
+    try:
+        data = _to_python(node, (), lines)
+    except ConfigError as exc:
+        raise ConfigError(source, exc.line, exc.field, exc.reason) from None
+    if not isinstance(data, dict):
+        raise ConfigError(source, lines[()], "", "expected a mapping of chain settings")
+    if "source" in data:
+        raise ConfigError(source, lines[("source",)], "source", "unknown field")
+    has_count, has_list = "module_count" in data, "modules" in data
+    if has_count == has_list:
+        where = lines.get(("modules",), lines.get(("module_count",), lines[()]))
+        raise ConfigError(source, where, "modules" if has_list else "module_count",
+                          "expected exactly one of 'module_count' (an integer >= 1) or "
+                          "'modules' (a list of module entries)")
+    data["source"] = source
+    context = {"base_dir": base_dir if base_dir is not None else Path.cwd()}
+    try:
+        return ChainConfig.model_validate(data, context=context)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        loc = _clean_loc(first["loc"])
+        raise ConfigError(source, _line_of(loc, lines), _dotted(loc), _describe(first)) from None
+
+
+def load_config(path: str | Path) -> ChainConfig:
+    """Read and validate a chain configuration file.
+
+    Args:
+        path: The YAML file.
+
+    Returns:
+        The validated configuration; relative model paths resolve against the file's folder.
+
+    Raises:
+        ConfigError: If the file does not exist, is not valid YAML, or fails validation
+            (the message names ``file:line``, the field path and what was expected).
+    """
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise ConfigError(str(path), None, "", f"cannot read config: {exc.strerror}") from None
+    return parse_config(text, str(path), p.resolve().parent)
