@@ -22,12 +22,15 @@ def format_table(headers: Sequence[str], rows: Iterable[Sequence[object]]) -> st
             return f"{v:.3f}"
         return str(v)
 
-    body = [[cell(v) for v in row] for row in rows]
+    raw = [list(row) for row in rows]
+    body = [[cell(v) for v in row] for row in raw]
     widths = [max([len(h)] + [len(r[i]) for r in body]) for i, h in enumerate(headers)]
-    lines = ["  ".join(h.ljust(w) for h, w in zip(headers, widths, strict=True)),
+    lines = ["  ".join(h.ljust(w) for h, w in zip(headers, widths, strict=True)).rstrip(),
              "  ".join("-" * w for w in widths)]
-    for r in body:
-        lines.append("  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)))
+    for values, cells in zip(raw, body, strict=True):
+        lines.append("  ".join(
+            c.rjust(w) if isinstance(v, int | float) else c.ljust(w)
+            for v, c, w in zip(values, cells, widths, strict=True)).rstrip())
     return "\n".join(lines)
 
 
