@@ -1,0 +1,144 @@
+"""What every per-module tilt controller shares: its output type, interface and error signal.
+
+The error signal of the lab's controllers (DESIGN 3.5) is per bellows: the bellows-length
+error ``e_l = l(alpha_ref) - l(alpha_measured)`` [m] from the inverse kinematics (eq. 1), so
+that each bellows has its own scalar loop. A positive error means the bellows must get
+longer, i.e. its pressure must rise, so all gains are positive.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from modules.errors import InvalidInputError
+from modules.feedforward import FeedForwardModel
+from modules.geometry import ModuleGeometry
+
+
+@dataclass(frozen=True)
+class ControllerOutput:
+    """One control step of one module.
+
+    Attributes:
+        pressures_bar: Commanded pressures of bellows 1, 2, 3, each in ``[0, p_max]`` [bar].
+        feedforward_bar: Feed-forward part (zero for a controller without one) [bar].
+        correction_bar: Feedback part after saturation, ``pressures - feedforward`` [bar].
+        integral_m_s: Running integral of the bellows-length error [m s].
+        gain: Integral gain used in this step [bar/(m s)].
+        length_error_m: Bellows-length error ``l_ref - l_measured`` [m].
+        tilt_error_deg: ``(e_x, e_y)`` = reference minus measured tilt [deg].
+        total_error_deg: ``e_t = sqrt(e_x^2 + e_y^2)`` (eq. 13) [deg].
+        stiffness_bar: Aggregate-pressure reference used in this step [bar].
+        saturated: Per bellows, whether the unsaturated command left ``[0, p_max]``.
+    """
+
+    pressures_bar: np.ndarray
+    feedforward_bar: np.ndarray
+    correction_bar: np.ndarray
+    integral_m_s: np.ndarray
+    gain: float
+    length_error_m: np.ndarray
+    tilt_error_deg: np.ndarray
+    total_error_deg: float
+    stiffness_bar: float
+    saturated: np.ndarray
+
+
+@runtime_checkable
+class TiltController(Protocol):
+    """The interface the closed-loop harness and the cascade runtime call."""
+
+    @property
+    def stiffness_bar(self) -> float:
+        """Current aggregate-pressure reference [bar]."""
+        ...  # pragma: no cover
+
+    def update(self, reference_deg: np.ndarray, measured_deg: np.ndarray,
+               dt_s: float) -> ControllerOutput:
+        """One control step from the tilt reference and measurement [deg], period [s]."""
+        ...  # pragma: no cover
+
+    def set_stiffness(self, stiffness_bar: float, ramp_s: float = 0.0) -> None:
+        """Request a new aggregate pressure [bar], sharply or over ``ramp_s`` [s]."""
+        ...  # pragma: no cover
+
+    def reset(self) -> None:
+        """Clear every dynamic state (integrators, filters, ramps in progress)."""
+        ...  # pragma: no cover
+
+
+def check_tilt(name: str, value: np.ndarray | tuple[float, float]) -> np.ndarray:
+    """A finite ``(2,)`` tilt array [deg], or :class:`InvalidInputError`."""
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (2,):
+        raise InvalidInputError(name, f"expected (alpha_x, alpha_y), got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise InvalidInputError(name, f"tilts must be finite, got {arr.tolist()}")
+    return arr
+
+
+def check_period(dt_s: float) -> float:
+    """A finite positive control period [s], or :class:`InvalidInputError`."""
+    if not (math.isfinite(dt_s) and dt_s > 0):
+        raise InvalidInputError("dt_s", f"control period must be finite and > 0, got {dt_s}")
+    return float(dt_s)
+
+
+class LengthError:
+    """Bellows-length error from the inverse kinematics of a module profile.
+
+    Args:
+        geometry: The module geometry.
+    """
+
+    def __init__(self, geometry: ModuleGeometry) -> None:
+        self.geometry = geometry
+
+    def __call__(self, reference_deg: np.ndarray, measured_deg: np.ndarray) -> np.ndarray:
+        """``l(reference) - l(measured)``, shape ``(3,)`` [m]."""
+        lengths = self.geometry.bellows_lengths(
+            np.radians([reference_deg[0], measured_deg[0]]),
+            np.radians([reference_deg[1], measured_deg[1]]))
+        return lengths[0] - lengths[1]
+
+    def lengths_m(self, tilt_deg: np.ndarray) -> np.ndarray:
+        """Bellows lengths at a tilt, shape ``(3,)`` [m]."""
+        return self.geometry.bellows_lengths(math.radians(tilt_deg[0]), math.radians(tilt_deg[1]))
+
+
+class FeedForward:
+    """The calibrated feed-forward model, extended linearly outside its ``P_agr`` range.
+
+    The model's coefficients are 7th-order polynomials of ``P_agr`` fitted over the
+    calibration levels (paper: 3.6..15 bar); evaluated outside that range they diverge
+    within a bar (the paper's stiffness test starts at 3 bar). Outside the range this
+    evaluates the model at the nearest calibrated level plus the first-order term
+    ``dP/dP_agr (P_agr - level)``, which keeps the sum of pressures following ``P_agr``.
+    Tilts are used as given (the surface is only quadratic in them).
+
+    Args:
+        model: The calibrated model.
+    """
+
+    def __init__(self, model: FeedForwardModel) -> None:
+        self.model = model
+        self.p_agr_min_bar, self.p_agr_max_bar = (float(v) for v in model.validity.p_agr_range_bar)
+        self._cache_key: tuple[float, float, float] | None = None
+        self._cache_value = np.zeros(3)
+
+    def __call__(self, reference_deg: np.ndarray, stiffness_bar: float) -> np.ndarray:
+        """Feed-forward pressures ``(3,)`` [bar] (not yet clamped to the regulator range)."""
+        key = (float(reference_deg[0]), float(reference_deg[1]), float(stiffness_bar))
+        if key == self._cache_key:
+            return self._cache_value.copy()
+        level = min(max(key[2], self.p_agr_min_bar), self.p_agr_max_bar)
+        p = self.model.pressures_bar(key[0], key[1], level)
+        if level != key[2]:
+            slope = self.model.jacobian(key[0], key[1], level).dp_dagr
+            p = p + slope * (key[2] - level)
+        self._cache_key, self._cache_value = key, np.array(p, dtype=float)
+        return self._cache_value.copy()

@@ -1,0 +1,243 @@
+"""FFvI: feed-forward plus variable-gain integral control of one module (paper eq. 11-14).
+
+``P = sat( FF(alpha_ref, P_agr) + K_i(e_t) * I )`` per bellows, with
+
+- ``FF`` the calibrated feed-forward model (eq. 10), evaluated at the tilt reference and the
+  current aggregate-pressure (stiffness) reference;
+- ``e_l = l(alpha_ref) - l(alpha_measured)`` [m] the bellows-length error from the inverse
+  kinematics (DESIGN 3.5), one integral per bellows;
+- ``K_i(e_t)`` a pluggable schedule of the total tilt error ``e_t`` [deg] (eq. 13; linear
+  eq. 14 by default, see :mod:`modules.controllers.gain_schedule`);
+- ``sat`` the regulator range ``[0, p_max]`` per bellows.
+
+Units of the gain. The paper applies ``K_i`` to the integral of a length error in metres
+and gets bar, so ``K_i`` is in bar/(m s): the integral ``int e_l dt`` is in m s. On the
+PneuTrunk geometry 1 deg of tilt is about 1.9 mm of bellows length, and the module moves
+about 5 deg per bar of differential pressure, so ``K_i = 350`` corrects 1 deg of residual
+at about 0.65 bar/s, i.e. a loop time constant near 0.3 s, and ``K_i = 75`` near 1.4 s:
+the paper's "350 is fast, 75 is slow but does not overshoot".
+
+Two readings of eq. 11 are available (``integral_form``):
+
+- ``"incremental"`` (default): ``u_I = int K_i(e_t) e_l dt``. The gain scales each
+  increment, so a gain change never rescales what was already integrated (bumpless) and
+  the high gain near the target acts only on the small final error.
+- ``"product"``: ``u_I = K_i(e_t) int e_l dt``, eq. 11 literally. When the error drops from
+  a large to a small value the gain rises, and the integral accumulated during the
+  transient is multiplied by up to 350/75.
+
+Both coincide for a constant gain. Anti-windup: an increment that would push a saturated
+bellows further out of range is not integrated (conditional integration), and the state is
+then set back so that the unsaturated command equals the saturated one (back-calculation
+with unlimited tracking gain). Optionally (``integration_limit_deg``) integration pauses
+while ``e_t`` exceeds a limit: a large error is the feed-forward's transient, not its
+residual, and integrating it only winds the integrator up.
+
+Example (one controller per module, called at the control rate)::
+
+    from modules.controllers import FFvIController
+    from modules.feedforward import load_default_model
+    from modules.profile import PNEUTRUNK
+
+    ctrl = FFvIController(load_default_model("pneutrunk"), PNEUTRUNK, stiffness_bar=9.0)
+    out = ctrl.update(reference_deg=(8.0, -10.0), measured_deg=(7.6, -9.1), dt_s=0.01)
+    regulators.write(out.pressures_bar)        # three setpoints [bar]
+    ctrl.set_stiffness(12.0, ramp_s=2.0)       # stiffer, tilt reference kept
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from modules.controllers.base import (
+    ControllerOutput,
+    FeedForward,
+    LengthError,
+    check_period,
+    check_tilt,
+)
+from modules.controllers.gain_schedule import ConstantGain, GainSchedule, LinearGain
+from modules.controllers.stiffness import RAMP_SHAPES, StiffnessSetpoint
+from modules.errors import InvalidInputError
+from modules.feedforward import FeedForwardModel
+from modules.geometry import ModuleGeometry
+from modules.profile import ModuleProfile
+
+INTEGRAL_FORMS: tuple[str, ...] = ("incremental", "product")
+
+
+@dataclass(frozen=True)
+class FFvIConfig:
+    """Tuning of an FFvI controller.
+
+    Attributes:
+        gain_schedule: ``K_i(e_t)`` [bar/(m s)] of the total tilt error [deg].
+        integral_enabled: ``False`` gives the feed-forward alone (the paper's "I off").
+        integral_form: ``"incremental"`` or ``"product"`` (see the module docstring).
+        integration_limit_deg: Pause integration while ``e_t`` exceeds this [deg]
+            (``None``: always integrate).
+        ramp_shape: Shape of smooth stiffness transitions (see
+            :mod:`modules.controllers.stiffness`).
+        zero_sum: Remove the common mode of every integral increment. The three length
+            errors of a 2-DOF module sum to almost zero, so the common mode of the
+            per-bellows integrals is not observable in the tilt: it only drifts, and a
+            drift changes the aggregate pressure away from the stiffness request.
+    """
+
+    gain_schedule: GainSchedule = field(default_factory=LinearGain)
+    integral_enabled: bool = True
+    integral_form: str = "incremental"
+    integration_limit_deg: float | None = None
+    ramp_shape: str = "minimum_jerk"
+    zero_sum: bool = True
+
+    def __post_init__(self) -> None:
+        if self.integral_form not in INTEGRAL_FORMS:
+            raise InvalidInputError("integral_form", f"'{self.integral_form}' is not one of "
+                                    f"{', '.join(INTEGRAL_FORMS)}")
+        if self.integration_limit_deg is not None and not self.integration_limit_deg > 0:
+            raise InvalidInputError("integration_limit_deg", "must be > 0 or None")
+        if self.ramp_shape not in RAMP_SHAPES:
+            raise InvalidInputError("ramp_shape", f"'{self.ramp_shape}' is not one of "
+                                    f"{', '.join(RAMP_SHAPES)}")
+        if not isinstance(self.gain_schedule, GainSchedule):
+            raise InvalidInputError("gain_schedule", "must be callable with a 'bounds' property")
+
+
+class FFvIController:
+    """Feed-forward plus variable-gain integral controller of one module.
+
+    Args:
+        ff_model: Calibrated feed-forward model of the module.
+        profile: Module profile (geometry for the inverse kinematics, pressure range).
+        stiffness_bar: Initial aggregate-pressure reference ``P_agr`` [bar].
+        config: Tuning (default: the paper's linear schedule, incremental form).
+    """
+
+    def __init__(self, ff_model: FeedForwardModel, profile: ModuleProfile,
+                 stiffness_bar: float = 9.0, config: FFvIConfig | None = None) -> None:
+        self.profile = profile
+        self.config = config if config is not None else FFvIConfig()
+        self.pressure_max_bar = float(profile.pressure_max_bar)
+        self.feedforward = FeedForward(ff_model)
+        self.length_error = LengthError(ModuleGeometry(profile))
+        self._stiffness = StiffnessSetpoint(stiffness_bar, 3.0 * self.pressure_max_bar)
+        self._integral_m_s = np.zeros(3)
+        self._correction_bar = np.zeros(3)
+
+    # -- construction of the paper's configurations -------------------------------------------
+    @classmethod
+    def constant_gain(cls, ff_model: FeedForwardModel, profile: ModuleProfile, gain: float,
+                      stiffness_bar: float = 9.0, **config: object) -> FFvIController:
+        """FF plus a constant-gain integral (the paper's 350 and 75) [bar/(m s)]."""
+        return cls(ff_model, profile, stiffness_bar,
+                   FFvIConfig(gain_schedule=ConstantGain(gain), **config))  # type: ignore[arg-type]
+
+    @classmethod
+    def feedforward_only(cls, ff_model: FeedForwardModel, profile: ModuleProfile,
+                         stiffness_bar: float = 9.0) -> FFvIController:
+        """The feed-forward alone (I part off)."""
+        return cls(ff_model, profile, stiffness_bar, FFvIConfig(integral_enabled=False))
+
+    # -- state -----------------------------------------------------------------------------
+    @property
+    def stiffness_bar(self) -> float:
+        """Current aggregate-pressure reference (mid-ramp value during a ramp) [bar]."""
+        return self._stiffness.value_bar
+
+    @property
+    def stiffness_target_bar(self) -> float:
+        """Aggregate pressure the current transition ends at [bar]."""
+        return self._stiffness.target_bar
+
+    @property
+    def integral_m_s(self) -> np.ndarray:
+        """Integral of the bellows-length errors [m s] (a copy)."""
+        return self._integral_m_s.copy()
+
+    def reset(self) -> None:
+        """Clear the integrators and finish any stiffness ramp at its target."""
+        self._integral_m_s[:] = 0.0
+        self._correction_bar[:] = 0.0
+        self._stiffness.reset()
+
+    def set_stiffness(self, stiffness_bar: float, ramp_s: float = 0.0) -> None:
+        """Request a new aggregate pressure online; the tilt reference is untouched.
+
+        Args:
+            stiffness_bar: Target ``P_agr`` in ``[0, 3 p_max]`` [bar].
+            ramp_s: Transition time (0: sharp step) [s]; shape from the config.
+
+        Raises:
+            InvalidInputError: If the target or the duration is out of range.
+        """
+        self._stiffness.request(stiffness_bar, ramp_s, self.config.ramp_shape)
+
+    # -- control step ----------------------------------------------------------------------
+    def update(self, reference_deg: np.ndarray | tuple[float, float],
+               measured_deg: np.ndarray | tuple[float, float], dt_s: float) -> ControllerOutput:
+        """One control step.
+
+        Args:
+            reference_deg: Tilt reference ``(alpha_x, alpha_y)`` [deg].
+            measured_deg: Measured tilt ``(alpha_x, alpha_y)`` [deg].
+            dt_s: Time since the previous step (the control period) [s].
+
+        Returns:
+            The commanded pressures and the controller's internals.
+
+        Raises:
+            InvalidInputError: On a non-finite or misshaped input, or ``dt_s <= 0``.
+        """
+        ref = check_tilt("reference_deg", reference_deg)
+        meas = check_tilt("measured_deg", measured_deg)
+        dt = check_period(dt_s)
+        stiffness = self._stiffness.advance(dt)
+        cfg = self.config
+        ff = self.feedforward(ref, stiffness)
+        e_l = self.length_error(ref, meas)
+        e_tilt = ref - meas
+        e_t = math.hypot(e_tilt[0], e_tilt[1])
+        gain = float(cfg.gain_schedule(e_t)) if cfg.integral_enabled else 0.0
+        p_max = self.pressure_max_bar
+
+        if cfg.integral_enabled:
+            integrate = cfg.integration_limit_deg is None or e_t <= cfg.integration_limit_deg
+            if integrate:
+                # Conditional integration: skip the increment of a bellows whose previous
+                # command sat at a limit if it would push further out.
+                step = e_l * dt
+                if cfg.zero_sum:
+                    step = step - step.mean()
+                previous = ff + self._correction_bar
+                push_up = (previous >= p_max) & (step > 0)
+                push_down = (previous <= 0.0) & (step < 0)
+                step = np.where(push_up | push_down, 0.0, step)
+                self._integral_m_s += step
+                if cfg.integral_form == "incremental":
+                    self._correction_bar += gain * step
+            if cfg.integral_form == "product":
+                self._correction_bar = gain * self._integral_m_s
+        raw = ff + self._correction_bar
+        pressures = np.clip(raw, 0.0, p_max)
+        saturated = raw != pressures
+        if cfg.integral_enabled and np.any(saturated):
+            # Back-calculation: the stored correction becomes what was actually applied.
+            self._correction_bar = pressures - ff
+            if cfg.integral_form == "product" and gain > 0:
+                self._integral_m_s = self._correction_bar / gain
+        return ControllerOutput(
+            pressures_bar=pressures,
+            feedforward_bar=ff,
+            correction_bar=pressures - ff,
+            integral_m_s=self._integral_m_s.copy(),
+            gain=gain,
+            length_error_m=e_l,
+            tilt_error_deg=e_tilt,
+            total_error_deg=e_t,
+            stiffness_bar=stiffness,
+            saturated=saturated,
+        )
