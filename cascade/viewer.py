@@ -22,6 +22,7 @@ import atexit
 import contextlib
 import io
 import subprocess
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +35,23 @@ from modules.geometry import ModuleGeometry
 BELLOWS_RADIUS_M = 0.028
 JOINT_RADIUS_M = 0.018
 TRAIL_DECIMATION = 1
+
+
+@dataclass(frozen=True)
+class ScenePose:
+    """Pose of one scene node.
+
+    Attributes:
+        path: MeshCat path.
+        transform: 4x4 pose in the world frame (no scale).
+        length_m: For a bellows, its length between the attachment points [m].
+        colour: For a bellows, RGB in ``[0, 1]`` from its pressure.
+    """
+
+    path: str
+    transform: np.ndarray
+    length_m: float | None = None
+    colour: tuple[float, float, float] | None = None
 
 
 class ViewerError(CascadeError):
@@ -171,43 +189,59 @@ class ChainViewer:
             with self._animation.at_frame(self.vis, self._frame) as frame:
                 frame["goal"].set_transform(pose.homogeneous)
 
-    def update(self, tilts_rad: np.ndarray, pressures_bar: np.ndarray) -> None:
-        """Move the chain to ``tilts_rad`` ``(N, 2)``; colour by ``pressures_bar`` ``(N, 3)``."""
+    def scene_poses(self, tilts_rad: np.ndarray, pressures_bar: np.ndarray
+                    ) -> tuple[list[ScenePose], np.ndarray]:
+        """Poses of every moving scene node at the given state (Pinocchio placements).
+
+        Args:
+            tilts_rad: ``(N, 2)`` tilts [rad].
+            pressures_bar: ``(N, 3)`` bellows pressures [bar].
+
+        Returns:
+            The node poses and the tip position [m].
+        """
         model, data = self.model, self.data
         q = self.chain.tilts_to_q(np.asarray(tilts_rad, dtype=float))
         pin.framesForwardKinematics(model, data, q)
-        frames: list[tuple[str, np.ndarray, list[float] | None, list[float] | None]] = []
+        poses: list[ScenePose] = []
         below = np.eye(4)
         pressures = np.asarray(pressures_bar, dtype=float)
         for k, geom in enumerate(self.geometries):
             top = data.oMf[self.chain.top_frame_ids[k]].homogeneous
-            frames.append((f"chain/m{k + 1}/plate", top, None, None))
+            poses.append(ScenePose(f"chain/m{k + 1}/plate", top))
             joint = data.oMi[self._joint_ids[k]].homogeneous
-            frames.append((f"chain/m{k + 1}/joint", joint, None, None))
+            poses.append(ScenePose(f"chain/m{k + 1}/joint", joint))
             a = below[:3, :3] @ geom.base_points_m.T + below[:3, 3:4]
             b = top[:3, :3] @ geom.top_points_m.T + top[:3, 3:4]
             limit = geom.profile.pressure_max_bar
             for i in range(3):
                 t, length = span_transform(a[:, i], b[:, i])
-                colour = list(pressure_colour(pressures[k, i], limit))
-                frames.append((f"chain/m{k + 1}/bellows{i + 1}", t, [1.0, length, 1.0], colour))
+                poses.append(ScenePose(f"chain/m{k + 1}/bellows{i + 1}", t, length,
+                                       pressure_colour(pressures[k, i], limit)))
             below = top
         tip = data.oMf[self.model.getFrameId(TIP_FRAME)].translation.copy()
-        for path, t, scale, colour in frames:
-            node = self.vis[path]
-            if scale is None:
-                node.set_transform(t)
+        return poses, tip
+
+    def update(self, tilts_rad: np.ndarray, pressures_bar: np.ndarray) -> None:
+        """Move the chain to ``tilts_rad`` ``(N, 2)``; colour by ``pressures_bar`` ``(N, 3)``."""
+        poses, tip = self.scene_poses(tilts_rad, pressures_bar)
+        for pose in poses:
+            node = self.vis[pose.path]
+            if pose.length_m is None:
+                node.set_transform(pose.transform)
             else:
-                node.set_transform(t @ np.diag([scale[0], scale[1], scale[2], 1.0]))
-                node.set_property("color", colour + [0.85])
+                node.set_transform(pose.transform @ np.diag([1.0, pose.length_m, 1.0, 1.0]))
+                node.set_property("color", [*pose.colour, 0.85])
         self._update_trail(tip)
         if self._animation is not None:
             with self._animation.at_frame(self.vis, self._frame) as frame:
-                for path, t, scale, colour in frames:
-                    frame[path].set_transform(t)
-                    if scale is not None:
-                        frame[path].set_property("scale", "vector3", scale)
-                        frame[path].set_property("material.color", "color", colour)
+                for pose in poses:
+                    frame[pose.path].set_transform(pose.transform)
+                    if pose.length_m is not None:
+                        frame[pose.path].set_property("scale", "vector3",
+                                                      [1.0, pose.length_m, 1.0])
+                        frame[pose.path].set_property("material.color", "color",
+                                                      list(pose.colour))
             self._frame += 1
         self._updates += 1
 

@@ -1,0 +1,100 @@
+"""The MeshCat chain viewer: poses from Pinocchio, bellows spans, recording, clean shutdown."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+from cascade.viewer import ChainViewer, ViewerError, pressure_colour, span_transform
+from modules.chain_model import ChainModel
+from modules.geometry import ModuleGeometry
+from modules.profile import PNEUTRUNK
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    # A zombie is not a server; read its state.
+    with open(f"/proc/{pid}/stat") as f:
+        return f.read().split(")")[-1].split()[0] != "Z"
+
+
+@pytest.fixture(scope="module")
+def chain() -> ChainModel:
+    return ChainModel([PNEUTRUNK] * 2, tool_offset_m=(0.0, 0.0, 0.05))
+
+
+@pytest.fixture(scope="module")
+def viewer(chain: ChainModel):
+    v = ChainViewer(chain, record=True)
+    yield v
+    v.close()
+
+
+@pytest.mark.parametrize("b", [(0.1, 0.2, 0.5), (0.0, 0.0, -1.0), (1.0, 0.0, 0.0)])
+def test_span_transform_puts_cylinder_ends_on_the_points(b) -> None:
+    a = np.array([0.05, -0.02, 0.1])
+    t, length = span_transform(a, np.asarray(b))
+    np.testing.assert_allclose(t[:3, :3] @ t[:3, :3].T, np.eye(3), atol=1e-12)
+    assert np.linalg.det(t[:3, :3]) == pytest.approx(1.0)
+    for sign, point in ((-1, a), (1, np.asarray(b))):
+        np.testing.assert_allclose(t[:3, :3] @ [0, sign * length / 2, 0] + t[:3, 3], point,
+                                   atol=1e-12)
+
+
+def test_pressure_colour_runs_blue_to_red() -> None:
+    low, high = pressure_colour(0.0, 5.0), pressure_colour(5.0, 5.0)
+    assert low[2] > low[0] and high[0] > high[2]
+    assert pressure_colour(9.0, 5.0) == high and pressure_colour(-1.0, 5.0) == low
+
+
+def test_url_is_the_one_the_server_bound(viewer: ChainViewer) -> None:
+    assert viewer.url.startswith("http://") and viewer.url.endswith("/static/")
+    assert viewer.url == viewer.vis.window.web_url
+
+
+def test_bellows_span_attachment_points(viewer: ChainViewer, chain: ChainModel) -> None:
+    tilts = np.radians([[6.0, -4.0], [-3.0, 8.0]])
+    poses, tip = viewer.scene_poses(tilts, np.full((2, 3), 2.0))
+    by_path = {p.path: p for p in poses}
+    geom = ModuleGeometry(PNEUTRUNK)
+    # Module 1: its base is the world, so the bellows ends must be the IK geometry's points.
+    b_in_base = geom.top_points_in_base(tilts[0, 0], tilts[0, 1])
+    for i in range(3):
+        p = by_path[f"chain/m1/bellows{i + 1}"]
+        r, o = p.transform[:3, :3], p.transform[:3, 3]
+        np.testing.assert_allclose(r @ [0, -p.length_m / 2, 0] + o, geom.base_points_m[i],
+                                   atol=1e-9)
+        np.testing.assert_allclose(r @ [0, p.length_m / 2, 0] + o, b_in_base[i], atol=1e-9)
+        assert p.length_m == pytest.approx(geom.bellows_lengths(*tilts[0])[i])
+    # Module 2 hangs on module 1's top plate; the tip is Pinocchio's.
+    top_poses = chain.top_poses(tilts)
+    np.testing.assert_allclose(by_path["chain/m2/plate"].transform, top_poses[1].homogeneous)
+    np.testing.assert_allclose(tip, chain.tip_pose(tilts).translation)
+
+
+def test_record_saves_a_standalone_animation(viewer: ChainViewer, tmp_path) -> None:
+    for k in range(5):
+        viewer.update(np.radians(np.full((2, 2), 2.0 * k)), np.full((2, 3), k))
+    path = viewer.save_html(tmp_path / "rec.html")
+    html = path.read_text()
+    assert "MeshCat.Viewer" in html and "fetch(\"data:" in html
+    assert viewer.frames_recorded >= 5
+
+
+def test_save_html_needs_record(chain: ChainModel, tmp_path) -> None:
+    with ChainViewer(chain) as v, pytest.raises(ViewerError):
+        v.save_html(tmp_path / "x.html")
+
+
+def test_close_leaves_no_server(chain: ChainModel) -> None:
+    v = ChainViewer(chain)
+    pid = v.server_pid
+    assert pid is not None and _alive(pid)
+    v.close()
+    assert not _alive(pid)
+    v.close()  # idempotent
