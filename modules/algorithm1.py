@@ -36,6 +36,11 @@ _CANDIDATES = 8  # nearest candidates per query, enough to break ties among equi
 class Algorithm1Params:
     """Parameters of Algorithm 1 (paper names in brackets).
 
+    The paper does not print its values. The defaults were chosen on the twin's 0.2 bar
+    sweep (band errors at P_agr 9 and 12, see the calibration report): a plane tolerance of
+    a few grid spacings of the cloud averages sensor noise, an aggregate tolerance of about
+    one pressure step keeps the region at the requested stiffness.
+
     Attributes:
         an_t_deg: Initial plane tolerance around the reference (``anT``) [deg].
         aggr_t_bar: Initial aggregate-pressure tolerance (``aggrT``) [bar].
@@ -46,10 +51,10 @@ class Algorithm1Params:
             is (``acceptableTol``) [deg]; beyond it the region mean is used.
     """
 
-    an_t_deg: float = 0.5
-    aggr_t_bar: float = 0.1
+    an_t_deg: float = 1.5
+    aggr_t_bar: float = 0.3
     increment_angle_deg: float = 0.1
-    increment_pressure_bar: float = 0.1
+    increment_pressure_bar: float = 0.05
     acceptable_tol_deg: float = 0.05
 
     def __post_init__(self) -> None:

@@ -4,15 +4,19 @@ Step 1: at each aggregate level, Algorithm 1 gives three pressures at every node
 reference grid (paper: -10..10 deg step 0.05 deg on both axes), and a second-order surface
 ``P = c0 + c1 ax + c2 ay + c3 ax^2 + c4 ax ay + c5 ay^2`` (degrees, eq. 10) is fitted per
 bellows. Step 2: each of the six coefficients becomes a 7th-order polynomial of ``P_agr``
-(:func:`modules.feedforward.fit_coefficient_polynomials`).
+(:func:`modules.feedforward.fit_coefficient_polynomials`), each level weighted by the inverse
+variance of its first-step fit (levels where a quadratic surface cannot represent Algorithm
+1's output, e.g. where the cloud is degenerate, would otherwise bend the polynomials at the
+well-represented levels; measured on the twin this halves the band errors).
 
 Honest validity: where the cloud holds no points near a reference at the requested
 aggregate pressure, Algorithm 1 grows its tolerances and borrows points of other aggregate
 pressures (at 15 bar every bellows is at 5 bar and the reachable tilt set is a point). A
 grid node is *supported* when its region was found with the aggregate tolerance at most
-``support_aggr_tol_bar``; the model's ``P_agr`` validity is the widest run of consecutive
-levels whose supported fraction is at least ``min_support_fraction``. Every level's figures
-are kept in the provenance.
+``support_aggr_tol_bar``; a level is *valid* when at least ``min_support_fraction`` of its
+grid is supported and its surface fits Algorithm 1's output with an RMS residual of at most
+``max_surface_rms_bar`` on every bellows. The model's ``P_agr`` validity is the widest run of
+consecutive valid levels. Every level's figures are kept in the provenance.
 """
 
 from __future__ import annotations
@@ -95,6 +99,8 @@ class CalibrationSettings:
         support_aggr_tol_bar: Largest aggregate tolerance at which a grid node still
             counts as supported by the cloud [bar].
         min_support_fraction: Supported fraction a level needs to be inside the validity.
+        max_surface_rms_bar: Largest first-step RMS residual (any bellows) of a level
+            inside the validity [bar].
     """
 
     levels_bar: tuple[float, ...] = DEFAULT_LEVELS_BAR
@@ -102,6 +108,7 @@ class CalibrationSettings:
     algorithm1: Algorithm1Params = field(default_factory=Algorithm1Params)
     support_aggr_tol_bar: float = 0.6
     min_support_fraction: float = 0.95
+    max_surface_rms_bar: float = 0.08
 
     def __post_init__(self) -> None:
         levels = np.asarray(self.levels_bar, dtype=float)
@@ -118,7 +125,8 @@ class CalibrationSettings:
         return {"levels_bar": list(self.levels_bar), "grid_deg": asdict(self.grid),
                 "algorithm1": self.algorithm1.to_dict(),
                 "support_aggr_tol_bar": self.support_aggr_tol_bar,
-                "min_support_fraction": self.min_support_fraction}
+                "min_support_fraction": self.min_support_fraction,
+                "max_surface_rms_bar": self.max_surface_rms_bar}
 
 
 @dataclass(frozen=True)
@@ -176,12 +184,11 @@ def surface_basis(ax_deg: np.ndarray, ay_deg: np.ndarray) -> np.ndarray:
     return np.stack([np.ones_like(ax), ax, ay, ax * ax, ax * ay, ay * ay], axis=-1)
 
 
-def supported_range(levels_bar: Sequence[float], fractions: Sequence[float],
-                    min_fraction: float) -> tuple[float, float] | None:
-    """The widest run of consecutive levels with ``fraction >= min_fraction``."""
+def valid_range(levels_bar: Sequence[float], valid: Sequence[bool]) -> tuple[float, float] | None:
+    """The widest run of consecutive valid levels ``(first, last)`` [bar], or ``None``."""
     best: tuple[int, int] | None = None
     start = None
-    ok = [f >= min_fraction for f in fractions] + [False]
+    ok = [bool(v) for v in valid] + [False]
     for i, flag in enumerate(ok):
         if flag and start is None:
             start = i
@@ -238,12 +245,14 @@ def calibrate(cloud: PointCloud, settings: CalibrationSettings = CalibrationSett
                              int(res.growth_steps.max())))
         if progress is not None:
             progress(i + 1, len(levels))
-    fractions = [f.supported_fraction for f in fits]
-    p_range = supported_range(levels, fractions, settings.min_support_fraction)
+    valid = [f.supported_fraction >= settings.min_support_fraction
+             and float(f.rms_residual_bar.max()) <= settings.max_surface_rms_bar for f in fits]
+    p_range = valid_range(levels, valid)
     if p_range is None:
-        raise InvalidInputError("cloud", "no aggregate level is supported by the cloud on "
-                                f">= {settings.min_support_fraction:.0%} of the grid; use a "
-                                "smaller grid or a denser cloud")
+        raise InvalidInputError("cloud", "no aggregate level is both supported by the cloud "
+                                f"on >= {settings.min_support_fraction:.0%} of the grid and "
+                                f"fitted within {settings.max_surface_rms_bar:g} bar RMS; use "
+                                "a smaller grid or a denser cloud")
     grid = settings.grid
     validity = Validity(p_range, (grid.min_deg, grid.max_deg), (grid.min_deg, grid.max_deg))
     provenance = {
@@ -259,13 +268,17 @@ def calibrate(cloud: PointCloud, settings: CalibrationSettings = CalibrationSett
         "level_fits": [f.to_dict() for f in fits],
         "validity_rule": "P_agr range: widest run of consecutive levels whose grid is "
                          f">= {settings.min_support_fraction:.0%} supported (region found "
-                         f"with aggrT <= {settings.support_aggr_tol_bar:g} bar)",
+                         f"with aggrT <= {settings.support_aggr_tol_bar:g} bar) and whose "
+                         f"surface RMS residual is <= {settings.max_surface_rms_bar:g} bar",
+        "second_step_weights": "inverse variance of each level's surface fit",
         "tool": f"pneutrunk-cascade {_version()}",
     }
     t1 = time.perf_counter()
+    # Inverse-variance weights; the floor keeps exact (synthetic) fits finite and equal.
+    variance = np.array([max(float(np.mean(f.rms_residual_bar ** 2)), 1e-8) for f in fits])
     model = fit_coefficient_polynomials(np.array(levels), np.array([f.coefficients
                                                                      for f in fits]),
-                                        validity, provenance)
+                                        validity, provenance, weights=1.0 / variance)
     t_fit += time.perf_counter() - t1
     return CalibrationResult(model, tuple(fits), dropped, t_alg, t_fit)
 

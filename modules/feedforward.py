@@ -262,7 +262,8 @@ def load_default_model(profile_name: str = "pneutrunk") -> FeedForwardModel:
 
 
 def fit_coefficient_polynomials(levels_bar: np.ndarray, surface_coeffs: np.ndarray,
-                                validity: Validity, provenance: dict) -> FeedForwardModel:
+                                validity: Validity, provenance: dict,
+                                weights: np.ndarray | None = None) -> FeedForwardModel:
     """Second regression step: each surface coefficient as a 7th-order polynomial of P_agr.
 
     Args:
@@ -270,6 +271,8 @@ def fit_coefficient_polynomials(levels_bar: np.ndarray, surface_coeffs: np.ndarr
         surface_coeffs: First-step coefficients ``(L, 3, 6)``.
         validity: Range to record.
         provenance: Provenance to record.
+        weights: Optional least-squares weight of each level ``(L,)`` (e.g. the inverse
+            variance of its first-step fit); ``None`` weighs all levels equally.
 
     Returns:
         The fitted model.
@@ -283,6 +286,12 @@ def fit_coefficient_polynomials(levels_bar: np.ndarray, surface_coeffs: np.ndarr
     s = (levels - centre) / half
     vander = s[:, None] ** np.arange(POLY_ORDER + 1)
     flat = np.asarray(surface_coeffs, float).reshape(levels.size, -1)
+    if weights is not None:
+        w = np.asarray(weights, dtype=float)
+        if w.shape != levels.shape or not np.all(np.isfinite(w)) or np.any(w < 0):
+            raise InvalidInputError("weights", "need one finite weight >= 0 per level")
+        root = np.sqrt(w)[:, None]
+        vander, flat = vander * root, flat * root
     sol, *_ = np.linalg.lstsq(vander, flat, rcond=None)
     coeffs = sol.T.reshape(3, len(SURFACE_TERMS), POLY_ORDER + 1)
     return FeedForwardModel(coeffs, float(centre), float(half), validity, provenance)
