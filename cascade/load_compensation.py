@@ -1,0 +1,142 @@
+"""Load feed-forward of a cascade: the pressure offsets that carry the downstream chain.
+
+Each module's feed-forward model is calibrated on a module alone; in a chain, the modules
+above press on it and its equilibrium under the feed-forward pressures sags away from the
+reference (several degrees at the base of a 6-module chain). Left to the integral term, the
+sag is removed slowly (the integral gain of a heavily loaded module has to be low for
+stability, see :func:`integral_gain_scale`).
+
+:class:`LoadCompensation` computes, at the reference tilts, the static torque balance of the
+whole chain with the profile's bellows model (:class:`modules.chain_dynamics.BellowsForceModel`,
+relaxed hysteresis) against Pinocchio's generalised gravity, and the pressure offsets
+``dP`` (three per module, summing to zero so the aggregate pressure is kept) that close it
+to first order: ``D dP = g(q) - tau_b(q, P_ff)`` with ``D = d tau_b / dP`` by finite
+differences. It runs at the task rate.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from modules.chain_dynamics import BellowsForceModel
+from modules.chain_model import ChainModel
+from modules.controllers.base import FeedForward
+
+_DP_BAR = 0.05
+_DA_RAD = 1e-3
+
+
+class LoadCompensation:
+    """Pressure offsets that balance gravity at the reference tilts.
+
+    Args:
+        chain: The chain model (profiles, Pinocchio model).
+        max_offset_bar: Largest offset per bellows [bar].
+        damping_ratio: Damping ratio the sway damping aims at per module (0: none).
+    """
+
+    def __init__(self, chain: ChainModel, max_offset_bar: float = 1.5,
+                 damping_ratio: float = 0.6) -> None:
+        self.chain = chain
+        self.model = chain.model
+        self.data = chain.model.createData()
+        self.forces = BellowsForceModel(chain)
+        self.max_offset_bar = float(max_offset_bar)
+        self._idx = chain.tilt_q_index
+        self.damping_ratio = float(damping_ratio)
+        data = chain.model.createData()
+        m = pin.crba(chain.model, data, np.zeros(chain.model.nq))
+        self.inertia_kg_m2 = np.array([0.5 * (m[i, i] + m[j, j]) for i, j in self._idx])
+
+        self._balance = np.zeros((chain.module_count, 3, 3))
+        self.damping_nm_s_per_rad = np.zeros(chain.module_count)
+
+    def _residual(self, tilts: np.ndarray, p: np.ndarray) -> np.ndarray:
+        q = self.chain.tilts_to_q(tilts)
+        gravity = pin.computeGeneralizedGravity(self.model, self.data, q)[self._idx]
+        return self.forces.static_torques(tilts, p) - gravity
+
+    def offsets_bar(self, tilts_rad: np.ndarray, pressures_bar: np.ndarray) -> np.ndarray:
+        """Offsets ``(N, 3)`` [bar] to add to the feed-forward ``pressures_bar`` ``(N, 3)``.
+
+        Also refreshes the torque-to-pressure map and the sway damping used by
+        :meth:`damping_offsets_bar`.
+        """
+        tilts = np.ascontiguousarray(tilts_rad, dtype=float)
+        p = np.ascontiguousarray(pressures_bar, dtype=float)
+        n = tilts.shape[0]
+        r0 = self._residual(tilts, p)
+        d = np.empty((n, 2, 3))
+        for i in range(3):
+            pi = p.copy()
+            pi[:, i] += _DP_BAR
+            d[:, :, i] = (self._residual(tilts, pi) - r0) / _DP_BAR
+        a = np.concatenate([d, np.ones((n, 1, 3))], axis=1)
+        try:
+            self._balance = np.linalg.inv(a)
+        except np.linalg.LinAlgError:
+            self._balance = np.zeros((n, 3, 3))
+            return np.zeros_like(p)
+        # Tilt stiffness of each module about its own joints, gravity included (negative
+        # gradient of the residual torque), for the sway damping.
+        stiffness = np.zeros(n)
+        for axis in range(2):
+            ti = tilts.copy()
+            ti[:, axis] += _DA_RAD
+            stiffness += -(self._residual(ti, p)[:, axis] - r0[:, axis]) / _DA_RAD / 2.0
+        stiffness = np.maximum(stiffness, 0.0)
+        self.damping_nm_s_per_rad = 2.0 * self.damping_ratio * np.sqrt(stiffness *
+                                                                        self.inertia_kg_m2)
+        rhs = np.concatenate([-r0, np.zeros((n, 1))], axis=1)
+        dp = np.einsum("nij,nj->ni", self._balance, rhs)
+        return np.clip(dp, -self.max_offset_bar, self.max_offset_bar)
+
+    def damping_offsets_bar(self, rates_rad_s: np.ndarray) -> np.ndarray:
+        """Sway-damping pressure offsets ``(N, 3)`` [bar] at tilt rates ``(N, 2)`` [rad/s].
+
+        Per module the offsets sum to zero and make the torque ``-c_k * rate``.
+        """
+        torque = -self.damping_nm_s_per_rad[:, None] * np.asarray(rates_rad_s, dtype=float)
+        rhs = np.concatenate([torque, np.zeros((torque.shape[0], 1))], axis=1)
+        dp = np.einsum("nij,nj->ni", self._balance, rhs)
+        return np.clip(dp, -self.max_offset_bar, self.max_offset_bar)
+
+
+class CompensatedFeedForward(FeedForward):
+    """The calibrated feed-forward plus a load offset set from outside (task rate).
+
+    Args:
+        base: The module's feed-forward evaluator.
+    """
+
+    def __init__(self, base: FeedForward) -> None:
+        super().__init__(base.model)
+        self.offset_bar = np.zeros(3)
+
+    def __call__(self, reference_deg: np.ndarray, stiffness_bar: float) -> np.ndarray:
+        """Feed-forward pressures plus the load offset ``(3,)`` [bar] (not clamped)."""
+        return super().__call__(reference_deg, stiffness_bar) + self.offset_bar
+
+    def base_pressures_bar(self, reference_deg: np.ndarray, stiffness_bar: float) -> np.ndarray:
+        """The calibrated feed-forward alone ``(3,)`` [bar]."""
+        return super().__call__(np.asarray(reference_deg, dtype=float), stiffness_bar)
+
+
+def integral_gain_scale(chain: ChainModel) -> np.ndarray:
+    """Integral gain factor ``(N,)`` per module: ``sqrt(I_alone / I_k)``.
+
+    ``I_k`` is the inertia the module's x joint sees in the chain (diagonal of the joint
+    space inertia matrix, CRBA at zero tilt), ``I_alone`` the same for a module carrying
+    nothing but its own plate (the paper's single module, for which the gain schedule was
+    tuned). The sway frequency of a loaded module falls as ``1/sqrt(I_k)``; scaling the
+    integral gain alike keeps the integral crossover at the same fraction of it.
+    """
+    data = chain.model.createData()
+    m = pin.crba(chain.model, data, np.zeros(chain.model.nq))
+    idx = chain.tilt_q_index
+    inertia = np.array([m[idx[k, 0], idx[k, 0]] for k in range(chain.module_count)])
+    alone = ChainModel([chain.profiles[-1]])
+    m1 = pin.crba(alone.model, alone.model.createData(), np.zeros(alone.model.nq))
+    reference = m1[alone.tilt_q_index[0, 0], alone.tilt_q_index[0, 0]]
+    return np.minimum(1.0, np.sqrt(reference / inertia))
