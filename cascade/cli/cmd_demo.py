@@ -1,0 +1,105 @@
+"""``cascade demo``: the main job on an embedded default chain, in closed loop on the twin."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from cascade.cli.output import format_table, print_json, progress_bar
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``demo``."""
+    parser = subparsers.add_parser(
+        "demo", help="drive a simulated chain through scripted end-effector goals",
+        description="Resolve a scripted sequence of end-effector goals (one unreachable, one "
+                    "a stiffness change), drive the simulated chain to each in closed loop, "
+                    "and report the reached errors. Default chain: 3 simulated modules.")
+    parser.add_argument("--config", type=Path, help="chain YAML (default: built-in 3 modules)")
+    parser.add_argument("--no-viz", action="store_true", help="do not start MeshCat")
+    parser.add_argument("--record", type=Path, metavar="FILE.html",
+                        help="save the run as a static HTML animation")
+    parser.add_argument("--log", type=Path, metavar="FILE.jsonl",
+                        help="write the run log (JSON lines, flushed as written)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.set_defaults(func=run_demo_command)
+
+
+def open_viewer(chain_model, show: bool, record: Path | None, quiet: bool):
+    """Start a MeshCat viewer if asked; prints the URL the server actually bound."""
+    if not show and record is None:
+        return None
+    from cascade.viewer import ChainViewer
+
+    viewer = ChainViewer(chain_model, record=record is not None)
+    if show:
+        print(f"MeshCat: {viewer.url}", file=sys.stderr if quiet else sys.stdout, flush=True)
+    return viewer
+
+
+def load_chain_config(path: Path | None):
+    """The config at ``path`` or the built-in default."""
+    from cascade.config import default_config, load_config
+
+    return default_config() if path is None else load_config(path)
+
+
+def run_demo_command(args: argparse.Namespace) -> int:
+    """Run ``cascade demo``."""
+    from cascade.chain_runtime import Chain
+    from cascade.demo import outcome_dict, run_demo
+    from cascade.model import build_chain
+
+    config = load_chain_config(args.config)
+    viewer = None
+    if not args.no_viz or args.record is not None:
+        viewer = open_viewer(build_chain(config).model, not args.no_viz, args.record,
+                             args.json)
+    chain = Chain(config, seed=args.seed, log_path=args.log, viewer=viewer,
+                  realtime=not args.no_viz)
+    bar = progress_bar(1, "goals", enabled=not args.json)
+    try:
+        with chain:
+            def progress(i: int, total: int, goal) -> None:
+                bar.total = total
+                bar.n = i
+                bar.set_postfix_str(goal.label)
+                bar.refresh()
+
+            result = run_demo(chain, progress=progress)
+            bar.close()
+            if args.record is not None:
+                viewer.save_html(args.record)
+            timing = chain.timing()
+    finally:
+        bar.close()
+        if viewer is not None:
+            viewer.close()
+    if args.json:
+        print_json({"modules": chain.module_count,
+                    "goals": [outcome_dict(g, o) for g, o in zip(result.goals, result.outcomes,
+                                                                 strict=True)],
+                    "timing": {"cycles": timing.cycles, "median_ms": round(timing.median_ms, 4),
+                               "p99_ms": round(timing.p99_ms, 4), "overruns": timing.overruns},
+                    "ok": result.ok})
+    else:
+        rows = []
+        for g, o in zip(result.goals, result.outcomes, strict=True):
+            ori = "-" if o.orientation_err_deg is None else f"{o.orientation_err_deg:.3f}"
+            rows.append((g.label, type(g.goal).__name__.replace("Goal", "").lower(),
+                         o.position_err_mm, ori, o.status,
+                         " / ".join(f"{s:.1f}" for s in o.stiffness_bar)))
+        print(f"Demo on {chain.module_count} simulated modules "
+              f"({config.name}), errors measured on the twin after settling")
+        print(format_table(("goal", "type", "error [mm]", "error [deg]", "status",
+                            "P_agr per module [bar]"), rows))
+        print(f"control cycle (resolver, FFvI, adapters): median {timing.median_ms:.3f} ms, "
+              f"p99 {timing.p99_ms:.3f} ms, {timing.overruns} overruns of "
+              f"{timing.period_ms:.1f} ms in {timing.cycles} cycles")
+        if args.record is not None:
+            print(f"recorded animation: {args.record}")
+        if not result.ok:
+            print("some goals did not end as expected", file=sys.stderr)
+    return 0 if result.ok else 1

@@ -1,0 +1,96 @@
+"""``cascade run CONFIG --pose X Y Z [...]``: one end-effector goal in closed loop."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+from cascade.cli.output import format_table, print_json
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``run``."""
+    parser = subparsers.add_parser(
+        "run", help="drive a configured chain to one end-effector goal",
+        description="Resolve one goal on the chain of CONFIG and drive the simulated chain "
+                    "to it in closed loop. With no --rpy-deg or --axis the goal is position "
+                    "only.")
+    parser.add_argument("config", type=Path, help="chain YAML")
+    parser.add_argument("--pose", type=float, nargs=3, metavar=("X", "Y", "Z"), required=True,
+                        help="tool position in the world [m]")
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("--rpy-deg", type=float, nargs=3, metavar=("R", "P", "Y"),
+                       help="tool orientation, fixed-axis roll-pitch-yaw [deg]")
+    group.add_argument("--axis", type=float, nargs=3, metavar=("X", "Y", "Z"),
+                       help="direction the tool z axis points to")
+    parser.add_argument("--timeout-s", type=float, default=15.0,
+                        help="settling time allowed [s]")
+    parser.add_argument("--viz", action="store_true", help="show the run in MeshCat")
+    parser.add_argument("--record", type=Path, metavar="FILE.html",
+                        help="save the run as a static HTML animation")
+    parser.add_argument("--log", type=Path, metavar="FILE.jsonl", help="write the run log")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.set_defaults(func=run_command)
+
+
+def make_goal(pose: list[float], rpy_deg: list[float] | None, axis: list[float] | None):
+    """The goal the options describe."""
+    from cascade.goals import AxisGoal, PoseGoal, PositionGoal
+
+    if rpy_deg is not None:
+        return PoseGoal.from_rpy(tuple(pose), tuple(math.radians(a) for a in rpy_deg))
+    if axis is not None:
+        return AxisGoal(tuple(pose), axis=tuple(axis))
+    return PositionGoal(tuple(pose))
+
+
+def run_command(args: argparse.Namespace) -> int:
+    """Run ``cascade run``."""
+    import numpy as np
+
+    from cascade.chain_runtime import Chain
+    from cascade.cli.cmd_demo import load_chain_config, open_viewer
+    from cascade.demo import outcome_dict
+    from cascade.model import build_chain
+    from modules.errors import InvalidInputError
+
+    if not (math.isfinite(args.timeout_s) and args.timeout_s > 0):
+        raise InvalidInputError("--timeout-s", "must be a positive number of seconds")
+    config = load_chain_config(args.config)
+    goal = make_goal(args.pose, args.rpy_deg, args.axis)
+    viewer = None
+    if args.viz or args.record is not None:
+        viewer = open_viewer(build_chain(config).model, args.viz, args.record, args.json)
+    chain = Chain(config, log_path=args.log, viewer=viewer, realtime=args.viz)
+    try:
+        with chain:
+            chain.home()
+            outcome = chain.move_to(goal, timeout_s=args.timeout_s, label="run")
+            if args.record is not None:
+                viewer.save_html(args.record)
+            tilts_deg = np.degrees(chain.true_tilts_rad())
+            targets_deg = np.degrees(chain.reference_tilts_rad)
+    finally:
+        if viewer is not None:
+            viewer.close()
+    modules = [{"alpha_x_deg": round(float(targets_deg[k, 0]), 4),
+                "alpha_y_deg": round(float(targets_deg[k, 1]), 4),
+                "measured_alpha_x_deg": round(float(tilts_deg[k, 0]), 4),
+                "measured_alpha_y_deg": round(float(tilts_deg[k, 1]), 4),
+                "stiffness_bar": round(outcome.stiffness_bar[k], 3),
+                "pressures_bar": [round(float(p), 4) for p in chain.readback_bar[k]]}
+               for k in range(chain.module_count)]
+    if args.json:
+        print_json({**outcome_dict(None, outcome), "modules": modules})
+    else:
+        ori = "-" if outcome.orientation_err_deg is None else \
+            f"{outcome.orientation_err_deg:.3f} deg"
+        print(f"status: {outcome.status} (resolver: {outcome.resolver_status}); error "
+              f"{outcome.position_err_mm:.3f} mm, {ori}; settled: {outcome.settled}")
+        print(format_table(("module", "alpha_x [deg]", "alpha_y [deg]", "P_agr [bar]",
+                            "pressures [bar]"),
+                           [(k + 1, m["measured_alpha_x_deg"], m["measured_alpha_y_deg"],
+                             m["stiffness_bar"], " ".join(f"{p:.2f}" for p in m["pressures_bar"]))
+                            for k, m in enumerate(modules)]))
+    return 0 if outcome.status in ("reached", "clamped", "unreachable") else 1
