@@ -130,14 +130,20 @@ class RatesConfig(BaseModel):
 class ResolverWeights(BaseModel):
     """Cost weights of the resolver QP (DESIGN 4.3).
 
+    The tilt block of the QP is ``J^T W^2 J + (mu + r d + w_post^2) I`` with ``d`` the
+    largest diagonal entry of ``J^T W^2 J``; the stiffness block is ``c d I``.
+
     Attributes:
         position_per_m: Weight of the tip position error [1/m].
         orientation_per_rad: Weight of the orientation / pointing error [1/rad].
-        damping: Levenberg-Marquardt damping on the tilt step, scaled by the squared
-            weighted error [1].
-        regularisation: Constant Tikhonov term on the tilt step [1/rad^2].
+        damping: Initial Levenberg-Marquardt damping ``mu`` relative to ``d`` [1]; adapted
+            from the gain ratio of every step.
+        regularisation: Constant Tikhonov term ``r`` on the tilt step, relative to ``d`` [1].
         posture_per_rad: Pull of the tilts towards zero (redundancy resolution) [1/rad].
-        stiffness_per_bar: Pull of ``P_agr`` towards each module's ``stiffness_bar`` [1/bar].
+        stiffness_step: Cost ``c`` of a ``P_agr`` step relative to ``d`` [1/bar^2]. The
+            preference for each module's requested stiffness is not traded against the
+            goal: after every step each ``P_agr`` moves towards its request as far as the
+            bellows band and the load rule allow.
     """
 
     model_config = _STRICT
@@ -145,9 +151,9 @@ class ResolverWeights(BaseModel):
     position_per_m: float = Field(default=1.0, gt=0.0)
     orientation_per_rad: float = Field(default=0.2, ge=0.0)
     damping: float = Field(default=1e-3, ge=0.0)
-    regularisation: float = Field(default=1e-8, gt=0.0)
-    posture_per_rad: float = Field(default=1e-3, ge=0.0)
-    stiffness_per_bar: float = Field(default=1e-3, ge=0.0)
+    regularisation: float = Field(default=1e-7, gt=0.0, lt=1.0)
+    posture_per_rad: float = Field(default=1e-5, ge=0.0)
+    stiffness_step: float = Field(default=1e-3, gt=0.0)
 
 
 class ResolverLimits(BaseModel):
@@ -186,7 +192,11 @@ class ResolverConfig(BaseModel):
         limits: Step bounds and limits.
         position_tolerance_mm: Converged when the position error is below this [mm].
         orientation_tolerance_deg: ... and the orientation error below this [deg].
-        max_iterations: Iteration cap per goal.
+        max_iterations: Iteration cap per goal (all restarts together).
+        restarts: Restarts from a perturbed start when the iteration stalls short of the
+            goal (a local minimum, typically at a singular configuration).
+        restart_spread: Restart points are drawn uniformly from this fraction of every tilt
+            range (deterministically: the same goal gives the same result) [1].
     """
 
     model_config = _STRICT
@@ -196,6 +206,8 @@ class ResolverConfig(BaseModel):
     position_tolerance_mm: float = Field(default=0.01, gt=0.0)
     orientation_tolerance_deg: float = Field(default=0.005, gt=0.0)
     max_iterations: int = Field(default=60, ge=1, le=10_000)
+    restarts: int = Field(default=4, ge=0, le=100)
+    restart_spread: float = Field(default=0.5, gt=0.0, le=1.0)
 
 
 class PayloadConfig(BaseModel):

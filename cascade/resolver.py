@@ -1,0 +1,538 @@
+"""Cascade resolver: split an end-effector goal into per-module tilt and stiffness targets.
+
+DESIGN 4.3. Each iteration linearises the goal error through the Pinocchio frame Jacobian
+and every module's feed-forward model through its analytic derivatives, and solves one QP
+in the tilt steps ``dq`` (2N) and aggregate-pressure steps ``ds`` (N) on a single
+warm-started OSQP problem of fixed sparsity (:class:`~cascade.resolver_problem.ResolverQP`,
+updated in place, never rebuilt). Cost: weighted goal error, Levenberg-Marquardt damping
+on ``dq``, a posture pull towards zero tilt, a pull of ``P_agr`` towards the requested
+stiffness. Constraints: the calibrated tilt range, step bounds, the model's ``P_agr`` range,
+the load-dependent minimum ``P_agr`` (:mod:`cascade.resolver_load`) and every bellows
+pressure inside its band through the linearised model.
+
+Every accepted iterate is checked against the feed-forward model itself: a pressure that
+the linearisation let slip out tightens that row and the QP is solved again; if that does
+not help, the step is halved. The returned targets therefore never violate a tilt limit, a
+``P_agr`` range or a bellows bound, and contain no NaN.
+
+Status (:data:`STATUSES`): ``reached`` (the goal is met within the configured tolerances and
+every module runs at its requested stiffness), ``clamped`` (met, but limits moved at least
+one module's stiffness away from the request: the load rule, the ``P_agr`` range or the
+pressure band), ``unreachable`` (not met; the targets are the closest feasible ones found
+and the residual says how far off they are).
+
+Example::
+
+    from cascade.config import default_config
+    from cascade.goals import PoseGoal
+    from cascade.model import build_chain
+    from cascade.resolver import Resolver
+
+    resolver = Resolver(build_chain(default_config()))
+    result = resolver.solve(PoseGoal.from_rpy((0.03, 0.0, 0.50), (0.0, 0.1, 0.0)))
+    result.status, result.position_error_mm, result.modules[0].alpha_x_rad
+    # next goal, warm-started from the last targets:
+    resolver.solve(goal, initial_tilts_rad=result.tilts_rad,
+                   initial_stiffness_bar=result.stiffness_bar)
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import pinocchio as pin
+
+from cascade.errors import CascadeError
+from cascade.goals import ErrorTerm, Goal, GoalError
+from cascade.model import Chain
+from cascade.resolver_feedforward import StackedFeedForward
+from cascade.resolver_load import LoadRule
+from cascade.resolver_problem import QPSettings, ResolverQP
+
+Status = Literal["reached", "clamped", "unreachable"]
+STATUSES: tuple[str, ...] = ("reached", "clamped", "unreachable")
+
+_STIFFNESS_TOL_BAR = 1e-3
+
+
+@dataclass(frozen=True)
+class ModuleTarget:
+    """Targets of one module.
+
+    Attributes:
+        alpha_x_rad: Tilt about x [rad].
+        alpha_y_rad: Tilt about y [rad].
+        stiffness_bar: Aggregate pressure ``P_agr`` [bar].
+        pressures_bar: Bellows pressures 1, 2, 3 predicted by the module's feed-forward model
+            at these targets [bar].
+        min_stiffness_bar: Load-dependent minimum ``P_agr`` at these tilts [bar]
+            (``inf`` if no ``P_agr`` in range carries the load).
+        stiffness_clamped: True if limits moved ``P_agr`` away from the request.
+    """
+
+    alpha_x_rad: float
+    alpha_y_rad: float
+    stiffness_bar: float
+    pressures_bar: tuple[float, float, float]
+    min_stiffness_bar: float
+    stiffness_clamped: bool
+
+    @property
+    def alpha_x_deg(self) -> float:
+        """Tilt about x [deg]."""
+        return math.degrees(self.alpha_x_rad)
+
+    @property
+    def alpha_y_deg(self) -> float:
+        """Tilt about y [deg]."""
+        return math.degrees(self.alpha_y_rad)
+
+
+@dataclass(frozen=True)
+class ResolverResult:
+    """Outcome of :meth:`Resolver.solve`.
+
+    Attributes:
+        status: ``reached``, ``clamped`` or ``unreachable`` (see the module docstring).
+        modules: Per-module targets, base to tip.
+        tilts_rad: ``(N, 2)`` tilts ``(alpha_x, alpha_y)`` [rad].
+        stiffness_bar: ``(N,)`` aggregate pressures [bar].
+        pressures_bar: ``(N, 3)`` feed-forward bellows pressures [bar].
+        position_error_m: Remaining position error [m].
+        orientation_error_rad: Remaining orientation error [rad] (``None``: position goal).
+        tip_position_m: Achieved position of the goal frame [m].
+        tip_rotation: Achieved orientation ``R_world_frame`` (3 x 3).
+        iterations: Resolver iterations.
+        qp_solves: OSQP solves (including re-solves after tightening).
+        qp_failures: Solves whose status was not ``solved`` (their step was discarded).
+        solve_time_s: Wall time of the call [s].
+    """
+
+    status: Status
+    modules: tuple[ModuleTarget, ...]
+    tilts_rad: np.ndarray
+    stiffness_bar: np.ndarray
+    pressures_bar: np.ndarray
+    position_error_m: float
+    orientation_error_rad: float | None
+    tip_position_m: np.ndarray
+    tip_rotation: np.ndarray
+    iterations: int
+    qp_solves: int
+    qp_failures: int
+    solve_time_s: float
+
+    @property
+    def position_error_mm(self) -> float:
+        """Remaining position error [mm]."""
+        return self.position_error_m * 1e3
+
+    @property
+    def orientation_error_deg(self) -> float | None:
+        """Remaining orientation error [deg] (``None`` for a position goal)."""
+        e = self.orientation_error_rad
+        return None if e is None else math.degrees(e)
+
+
+class InfeasibleStartError(CascadeError):
+    """No feasible stiffness exists for a module even at zero tilt (a broken model)."""
+
+
+@dataclass
+class _Iterate:
+    tilts: np.ndarray
+    stiffness: np.ndarray
+
+
+@dataclass
+class _Trial:
+    """An accepted step, kept until the next iteration has judged it."""
+
+    start: _Iterate
+    merit: float
+    predicted: float
+    term: ErrorTerm
+    weights: np.ndarray
+    werr: np.ndarray
+    q: np.ndarray
+    pose: pin.SE3
+
+
+@dataclass
+class _Best:
+    """The best local minimum seen before a restart."""
+
+    merit: float
+    iterate: _Iterate
+    pos_err: float
+    ori_err: float | None
+    s_lo: np.ndarray
+
+
+class _Damping:
+    """Levenberg-Marquardt damping with Nielsen's update from the gain ratio.
+
+    Args:
+        tau: Initial damping relative to the largest diagonal entry of ``J^T W^2 J``.
+    """
+
+    def __init__(self, tau: float) -> None:
+        self.tau = tau
+        self.mu: float | None = None
+        self.nu = 2.0
+
+    def start(self, weighted_jacobian: np.ndarray) -> None:
+        diag = np.einsum("ij,ij->j", weighted_jacobian, weighted_jacobian)
+        self.mu = self.tau * float(diag.max(initial=0.0))
+
+    def accept(self, gain: float) -> None:
+        if self.mu is not None:
+            self.mu *= max(0.1, 1.0 - (2.0 * min(gain, 1.0) - 1.0) ** 3)
+        self.nu = 2.0
+
+    def reject(self) -> None:
+        if self.mu is not None:
+            self.mu = max(self.mu, 1e-12) * self.nu
+        self.nu *= 2.0
+
+    @property
+    def exhausted(self) -> bool:
+        return self.nu > 2.0 ** 24
+
+
+class Resolver:
+    """OSQP cascade resolver on a built chain.
+
+    Args:
+        chain: The chain (from :func:`cascade.model.build_chain`); weights, limits and
+            tolerances come from ``chain.config.resolver``.
+        qp_settings: OSQP settings.
+    """
+
+    def __init__(self, chain: Chain, qp_settings: QPSettings | None = None) -> None:
+        self.chain = chain
+        cfg = chain.config.resolver
+        self.settings = cfg
+        self._model = chain.model.model
+        self._data = self._model.createData()
+        self._q_of_tilt = chain.model.tilt_q_index.reshape(-1)
+        n = chain.module_count
+        self.module_count = n
+        self.ff = StackedFeedForward(chain.feedforward)
+        lim = cfg.limits
+        self.load = LoadRule(chain, self.ff, math.radians(lim.max_gravity_sag_deg))
+        self.qp = ResolverQP(n, qp_settings or QPSettings())
+        self._tilt_lo = chain.tilt_limits_rad[:, :, 0].copy()
+        self._tilt_hi = chain.tilt_limits_rad[:, :, 1].copy()
+        self._s_lo = chain.p_agr_range_bar[:, 0].copy()
+        self._s_hi = chain.p_agr_range_bar[:, 1].copy()
+        max_bar = np.array([min(lim.pressure_max_bar, p.pressure_max_bar)
+                            for p in chain.profiles])
+        self._p_lo = np.full((n, 3), lim.pressure_min_bar)
+        self._p_hi = np.repeat(max_bar[:, None], 3, axis=1)
+        self._step_tilt = math.radians(lim.max_step_tilt_deg)
+        self._step_s = lim.max_step_stiffness_bar
+        w = cfg.weights
+        self._w_pos, self._w_ori = w.position_per_m, w.orientation_per_rad
+        self._w_post2 = w.posture_per_rad ** 2
+        self._c_s = w.stiffness_step
+        self._reg = w.regularisation
+        self._damping = w.damping
+        self._tol_pos = cfg.position_tolerance_mm * 1e-3
+        self._tol_ori = math.radians(cfg.orientation_tolerance_deg)
+        self._restart_spread = cfg.restart_spread
+        self._frame_cache: dict[str, int] = {}
+        self._eye = np.eye(2 * n)
+
+    # -- helpers ------------------------------------------------------------------------------
+    def _frame(self, name: str) -> int:
+        if name not in self._frame_cache:
+            self._frame_cache[name] = self.chain.frame_id(name)
+        return self._frame_cache[name]
+
+    def _kinematics(self, tilts: np.ndarray, frame: int) -> tuple[np.ndarray, pin.SE3,
+                                                                   np.ndarray]:
+        q = self.chain.model.tilts_to_q(tilts)
+        pin.computeJointJacobians(self._model, self._data, q)
+        pin.updateFramePlacement(self._model, self._data, frame)
+        jac = pin.getFrameJacobian(self._model, self._data, frame,
+                                   pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        return q, self._data.oMf[frame], jac[:, self._q_of_tilt]
+
+    def _pressure_violation(self, pressures: np.ndarray) -> np.ndarray:
+        return np.maximum(pressures - self._p_hi, self._p_lo - pressures)
+
+    def _feasible_stiffness(self, tilts: np.ndarray, wanted: np.ndarray) -> np.ndarray | None:
+        """Per module the feasible ``P_agr`` nearest ``wanted`` at ``tilts``, or None."""
+        grid = self.load.grid_bar
+        out = np.empty(self.module_count)
+        for k in range(self.module_count):
+            cand = np.r_[wanted[k], grid[k]]
+            t = np.repeat(tilts[k:k + 1], cand.size, axis=0)
+            ff = StackedFeedForward([self.chain.feedforward[k]] * cand.size)
+            ok = np.all(self._pressure_violation(ff.pressures(t, cand)) <= 0.0, axis=1)
+            if not ok.any():
+                return None
+            cand = cand[ok]
+            out[k] = cand[np.argmin(np.abs(cand - wanted[k]))]
+        return out
+
+    def _start(self, tilts: np.ndarray, stiffness: np.ndarray) -> _Iterate:
+        """Clip the start into the boxes and make its pressures feasible."""
+        tilts = np.clip(tilts, self._tilt_lo, self._tilt_hi)
+        stiffness = np.clip(stiffness, self._s_lo, self._s_hi)
+        p = self.ff.pressures(tilts, stiffness)
+        bad = np.any(self._pressure_violation(p) > 0.0, axis=1)
+        for _ in range(40):
+            if not bad.any():
+                return _Iterate(tilts, stiffness)
+            found = self._feasible_stiffness(tilts, stiffness)
+            if found is not None:
+                stiffness = np.where(bad, found, stiffness)
+            else:
+                tilts = np.where(bad[:, None], 0.7 * tilts, tilts)
+                if np.all(np.abs(tilts[bad]) < 1e-6):
+                    tilts = np.where(bad[:, None], 0.0, tilts)
+            p = self.ff.pressures(tilts, stiffness)
+            bad = np.any(self._pressure_violation(p) > 0.0, axis=1)
+        raise InfeasibleStartError(
+            "no P_agr in the models' range keeps every bellows pressure in its band at zero "
+            f"tilt for modules {list(np.flatnonzero(bad) + 1)}; check the feed-forward models")
+
+    def _weights(self, goal: Goal, rows_position: np.ndarray) -> np.ndarray:
+        wp = self._w_pos if goal.position_weight_per_m is None else goal.position_weight_per_m
+        wo = self._w_ori if goal.orientation_weight_per_rad is None \
+            else goal.orientation_weight_per_rad
+        return np.where(rows_position, wp, wo)
+
+    def _preferred_stiffness(self, goal: Goal) -> np.ndarray:
+        if goal.stiffness_bar is None:
+            return self.chain.stiffness_bar.copy()
+        s = np.asarray(goal.stiffness_bar, dtype=float)
+        if s.shape != (self.module_count,):
+            raise GoalError(f"stiffness_bar needs {self.module_count} values, got {s.size}")
+        return s
+
+    def _merit(self, werr: np.ndarray, tilts: np.ndarray) -> float:
+        return float(werr @ werr + self._w_post2 * np.sum(tilts * tilts))
+
+    def _toward_preference(self, tilts: np.ndarray, stiffness: np.ndarray,
+                           target: np.ndarray) -> np.ndarray:
+        """Move every ``P_agr`` towards ``target`` as far as the bellows band allows.
+
+        Per module (its pressures depend on its own tilt and ``P_agr`` only) the largest
+        fraction of the way in ``1, 1/2, ..., 1/64`` whose pressures stay in the band.
+        """
+        out = stiffness.copy()
+        todo = np.abs(target - stiffness) > 1e-12
+        frac = 1.0
+        for _ in range(7):
+            if not todo.any():
+                break
+            trial = np.where(todo, stiffness + frac * (target - stiffness), out)
+            ok = np.all(self._pressure_violation(self.ff.pressures(tilts, trial)) <= 0.0,
+                        axis=1)
+            move = todo & ok
+            out[move] = trial[move]
+            todo &= ~ok
+            frac *= 0.5
+        return out
+
+    # -- the solve ----------------------------------------------------------------------------
+    def solve(self, goal: Goal, initial_tilts_rad: np.ndarray | None = None,
+              initial_stiffness_bar: np.ndarray | None = None) -> ResolverResult:
+        """Resolve one goal.
+
+        Args:
+            goal: A :class:`~cascade.goals.PositionGoal`, :class:`~cascade.goals.PoseGoal` or
+                :class:`~cascade.goals.AxisGoal`.
+            initial_tilts_rad: Start ``(N, 2)`` [rad] (default zero tilt), e.g. the previous
+                targets or the measured tilts.
+            initial_stiffness_bar: Start ``(N,)`` [bar] (default the requested stiffness).
+
+        Returns:
+            The targets, predicted pressures, residual, iteration count, time and status.
+
+        Raises:
+            GoalError: If the goal or the start has the wrong size or is not finite.
+        """
+        t_start = time.perf_counter()
+        n = self.module_count
+        frame = self._frame(goal.frame)
+        pref = self._preferred_stiffness(goal)
+        tilts0 = np.zeros((n, 2)) if initial_tilts_rad is None else \
+            np.array(initial_tilts_rad, dtype=float).reshape(-1)
+        s0 = pref.copy() if initial_stiffness_bar is None else \
+            np.array(initial_stiffness_bar, dtype=float).reshape(-1)
+        if tilts0.size != 2 * n or s0.size != n or not (np.all(np.isfinite(tilts0))
+                                                        and np.all(np.isfinite(s0))):
+            raise GoalError(f"initial tilts need {2 * n} and stiffness {n} finite values")
+        it = self._start(tilts0.reshape(n, 2), s0)
+        pref_in_range = np.clip(pref, self._s_lo, self._s_hi)
+
+        solves0, failures, iterations, stalls, restarts = self.qp.solves, 0, 0, 0, 0
+        lm = _Damping(self._damping)
+        prev: _Trial | None = None
+        best: _Best | None = None
+        run_best = math.inf
+        max_iter = self.settings.max_iterations
+        while True:
+            q, pose, jac6 = self._kinematics(it.tilts, frame)
+            term = goal.error_term(pose, jac6)
+            w = self._weights(goal, term.row_is_position)
+            werr = w * term.error
+            merit = self._merit(werr, it.tilts)
+            if prev is not None:
+                if merit > prev.merit:
+                    # The step made things worse: go back and damp harder (Levenberg-Marquardt).
+                    lm.reject()
+                    it, merit, term, w, werr, q, pose = (prev.start, prev.merit, prev.term,
+                                                         prev.weights, prev.werr, prev.q,
+                                                         prev.pose)
+                else:
+                    lm.accept((prev.merit - merit) / max(prev.predicted, 1e-300))
+            # Progress test over accepted and rejected steps alike.
+            if merit < run_best * (1.0 - 1e-6):
+                run_best, stalls = merit, 0
+            else:
+                stalls += 1
+            s_lo = np.maximum(self._s_lo,
+                              np.minimum(self.load.minimum_bar(it.tilts, q), self._s_hi))
+            pos_err = goal.position_error_m(pose)
+            ori_err = goal.orientation_error_rad(pose)
+            met = pos_err <= self._tol_pos and (ori_err is None or ori_err <= self._tol_ori)
+            load_ok = bool(np.all(it.stiffness >= s_lo - 1e-9))
+            stuck = (load_ok and stalls >= 4) or lm.exhausted
+            if (load_ok and met) or iterations >= max_iter or stuck:
+                if met or not stuck or restarts >= self.settings.restarts:
+                    break
+                # A local minimum short of the goal (typically a singular configuration of
+                # the chain): remember it and restart from a deterministic perturbation.
+                if best is None or merit < best.merit:
+                    best = _Best(merit, _Iterate(it.tilts.copy(), it.stiffness.copy()),
+                                 pos_err, ori_err, s_lo)
+                restarts += 1
+                # Restart from a deterministic random point of the tilt box (kicks around
+                # the minimum fall back into it).
+                u = np.random.default_rng(restarts).uniform(-1.0, 1.0, it.tilts.shape)
+                mid, half = 0.5 * (self._tilt_hi + self._tilt_lo), 0.5 * (self._tilt_hi -
+                                                                         self._tilt_lo)
+                it = self._start(mid + self._restart_spread * half * u, it.stiffness)
+                lm, prev, stalls, run_best = _Damping(self._damping), None, 0, math.inf
+                continue
+            iterations += 1
+            if lm.mu is None:
+                lm.start(term.jacobian * w[:, None])
+            step = self._step(it, term, w, werr, s_lo, lm.mu)
+            if step is None:
+                failures += 1
+                lm.reject()
+                prev = None
+                continue
+            cand, predicted = step
+            cand.stiffness = self._toward_preference(
+                cand.tilts, cand.stiffness, np.clip(pref_in_range, s_lo, self._s_hi))
+            prev = _Trial(it, merit, predicted, term, w, werr, q, pose.copy())
+            it = cand
+        if not met and best is not None and best.merit < merit:
+            it, pos_err, ori_err, s_lo = best.iterate, best.pos_err, best.ori_err, best.s_lo
+        # The goal is as good as it gets: settle every P_agr as close to its request as the
+        # band allows at the final tilts (the goal does not depend on P_agr).
+        it.stiffness = self._toward_preference(it.tilts, it.stiffness,
+                                               np.clip(pref_in_range, s_lo, self._s_hi))
+        return self._result(goal, it, pref, pos_err, ori_err, met, iterations,
+                            self.qp.solves - solves0, failures, t_start)
+
+    def _step(self, it: _Iterate, term: ErrorTerm, w: np.ndarray, werr: np.ndarray,
+              s_lo: np.ndarray, mu: float) -> tuple[_Iterate, float] | None:
+        """One QP step from feasible ``it``.
+
+        Returns:
+            The next feasible iterate and the merit decrease the linear model predicts for
+            it, or ``None`` if the QP was not solved.
+        """
+        n, nt, qp = self.module_count, 2 * self.module_count, self.qp
+        ev = self.ff.evaluate(it.tilts, it.stiffness)
+        jw = term.jacobian * w[:, None]
+        jtj = jw.T @ jw
+        d = max(float(jtj.diagonal().max()), 1e-12)
+        hess = jtj.copy()
+        hess.flat[::nt + 1] += mu + self._reg * d + self._w_post2
+        g_t = self._w_post2 * it.tilts.reshape(-1) - jw.T @ werr
+        qp.set_cost(hess, self._c_s * d, g_t)
+        # Variable rows: boxes intersected with the step bounds.
+        lo, hi = qp.l, qp.u
+        np.clip((self._tilt_lo - it.tilts).reshape(-1), -self._step_tilt, self._step_tilt,
+                out=lo[:nt])
+        np.clip((self._tilt_hi - it.tilts).reshape(-1), -self._step_tilt, self._step_tilt,
+                out=hi[:nt])
+        np.clip(s_lo - it.stiffness, -self._step_s, self._step_s, out=lo[nt:3 * n])
+        np.clip(self._s_hi - it.stiffness, -self._step_s, self._step_s, out=hi[nt:3 * n])
+        qp.set_pressure_rows(ev.dp_dtilt_bar_per_rad, ev.dp_dagr)
+        margin = np.zeros((n, 3))
+        cand = None
+        for attempt in range(4):
+            np.subtract(self._p_hi - margin, ev.pressures_bar, out=hi[3 * n:].reshape(n, 3))
+            np.minimum((self._p_lo + margin - ev.pressures_bar).reshape(-1), hi[3 * n:],
+                       out=lo[3 * n:])
+            sol = qp.solve()
+            if not sol.ok:
+                return None
+            cand = _Iterate(np.clip(it.tilts + sol.dq, self._tilt_lo, self._tilt_hi),
+                            np.clip(it.stiffness + sol.ds, s_lo, self._s_hi))
+            viol = self._pressure_violation(self.ff.pressures(cand.tilts, cand.stiffness))
+            if viol.max() <= 0.0:
+                break
+            if attempt < 3:
+                # The linearisation let these pressures slip out: tighten their rows.
+                margin += np.where(viol > 0.0, viol * 1.5 + 1e-6, 0.0)
+            else:
+                cand = self._backtrack(it, cand)
+        dq = (cand.tilts - it.tilts).reshape(-1)
+        # Merit decrease the undamped Gauss-Newton model predicts for the taken step.
+        predicted = -float(2.0 * g_t @ dq + dq @ jtj @ dq + self._w_post2 * dq @ dq)
+        return cand, predicted
+
+    def _backtrack(self, it: _Iterate, cand: _Iterate) -> _Iterate:
+        """Halve the step from feasible ``it`` towards ``cand`` until feasible."""
+        alpha = 0.5
+        for _ in range(30):
+            trial = _Iterate(it.tilts + alpha * (cand.tilts - it.tilts),
+                             it.stiffness + alpha * (cand.stiffness - it.stiffness))
+            viol = self._pressure_violation(self.ff.pressures(trial.tilts, trial.stiffness))
+            if np.all(viol <= 0.0):
+                return trial
+            alpha *= 0.5
+        return _Iterate(it.tilts.copy(), it.stiffness.copy())
+
+    def _result(self, goal: Goal, it: _Iterate, pref: np.ndarray, pos_err: float,
+                ori_err: float | None, met: bool, iterations: int, solves: int,
+                failures: int, t_start: float) -> ResolverResult:
+        q = self.chain.model.tilts_to_q(it.tilts)
+        pressures = self.ff.pressures(it.tilts, it.stiffness)
+        s_min = self.load.minimum_bar(it.tilts, q)
+        pin.framesForwardKinematics(self._model, self._data, q)
+        pose = self._data.oMf[self._frame(goal.frame)]
+        clamped = np.abs(it.stiffness - pref) > _STIFFNESS_TOL_BAR
+        if not met:
+            status: Status = "unreachable"
+        elif np.any(clamped):
+            status = "clamped"
+        else:
+            status = "reached"
+        modules = tuple(
+            ModuleTarget(float(it.tilts[k, 0]), float(it.tilts[k, 1]), float(it.stiffness[k]),
+                         tuple(float(v) for v in pressures[k]), float(s_min[k]),
+                         bool(clamped[k]))
+            for k in range(self.module_count))
+        return ResolverResult(status=status, modules=modules, tilts_rad=it.tilts.copy(),
+                              stiffness_bar=it.stiffness.copy(), pressures_bar=pressures,
+                              position_error_m=float(pos_err), orientation_error_rad=ori_err,
+                              tip_position_m=pose.translation.copy(),
+                              tip_rotation=pose.rotation.copy(), iterations=iterations,
+                              qp_solves=solves, qp_failures=failures,
+                              solve_time_s=time.perf_counter() - t_start)

@@ -1,0 +1,199 @@
+"""Compiled kernels of the resolver's per-iteration arithmetic (Numba).
+
+A resolver iteration must cost tens of microseconds for a 10-module chain; the feed-forward
+polynomials of every module and the load rule's stiffness scan are a few hundred flops each
+but dozens of NumPy calls, so they are written here once and compiled. The closed forms
+mirror :meth:`modules.feedforward.FeedForwardModel.pressures_bar` /
+:meth:`~modules.feedforward.FeedForwardModel.jacobian` (eq. 10),
+:func:`modules.bellows.stiffness_n_per_m` (eq. 8) and
+:func:`modules.geometry.bellows_kinematics_arrays` (eq. 1); the tests compare against them.
+Parameter rows are :func:`modules.kernels.pack_parameters` rows (columns
+:data:`modules.kernels.PARAM_COLUMNS`).
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from modules.kernels import COL
+
+_DEG = 180.0 / math.pi
+_ATM_PA = 101_325.0
+_H1, _H2, _FIT = COL["h1_m"], COL["h2_m"], COL["fitting_m"]
+_AREA, _SLOPE, _VOL = COL["area_m2"], COL["area_slope"], COL["tube_volume_m3"]
+_POLY_N, _MAT_K, _BEND_K = COL["polytropic_n"], COL["material_k"], COL["bending_k"]
+
+
+@njit(cache=True)
+def _surface_row(coeffs, m, b, j, s, half, derivative):  # pragma: no cover - compiled
+    acc = 0.0
+    order = coeffs.shape[3]
+    if derivative:
+        for k in range(order - 1, 0, -1):
+            acc = acc * s + k * coeffs[m, b, j, k]
+        return acc / half
+    for k in range(order - 1, -1, -1):
+        acc = acc * s + coeffs[m, b, j, k]
+    return acc
+
+
+@njit(cache=True)
+def ff_evaluate(coeffs, centre, half, tilts, p_agr, with_derivatives, p_out, dt_out,
+                ds_out):  # pragma: no cover - compiled
+    """Pressures (and derivatives) of every module's feed-forward model.
+
+    Args:
+        coeffs: ``(N, 3, 6, 8)`` model coefficients (powers of the normalised ``P_agr``).
+        centre: ``(N,)`` normalisation centres [bar].
+        half: ``(N,)`` normalisation half spans [bar].
+        tilts: ``(N, 2)`` tilts ``(alpha_x, alpha_y)`` [rad].
+        p_agr: ``(N,)`` aggregate pressures [bar].
+        with_derivatives: Also fill ``dt_out`` and ``ds_out``.
+        p_out: ``(N, 3)`` pressures [bar].
+        dt_out: ``(N, 3, 2)`` ``dP/dalpha`` [bar/rad].
+        ds_out: ``(N, 3)`` ``dP/dP_agr`` [1].
+    """
+    n = tilts.shape[0]
+    for m in range(n):
+        ax = tilts[m, 0] * _DEG
+        ay = tilts[m, 1] * _DEG
+        s = (p_agr[m] - centre[m]) / half[m]
+        for b in range(3):
+            c0 = _surface_row(coeffs, m, b, 0, s, half[m], False)
+            c1 = _surface_row(coeffs, m, b, 1, s, half[m], False)
+            c2 = _surface_row(coeffs, m, b, 2, s, half[m], False)
+            c3 = _surface_row(coeffs, m, b, 3, s, half[m], False)
+            c4 = _surface_row(coeffs, m, b, 4, s, half[m], False)
+            c5 = _surface_row(coeffs, m, b, 5, s, half[m], False)
+            p_out[m, b] = c0 + c1 * ax + c2 * ay + c3 * ax * ax + c4 * ax * ay + c5 * ay * ay
+            if with_derivatives:
+                dt_out[m, b, 0] = (c1 + 2.0 * c3 * ax + c4 * ay) * _DEG
+                dt_out[m, b, 1] = (c2 + c4 * ax + 2.0 * c5 * ay) * _DEG
+                d = 0.0
+                basis = (1.0, ax, ay, ax * ax, ax * ay, ay * ay)
+                for j in range(6):
+                    d += _surface_row(coeffs, m, b, j, s, half[m], True) * basis[j]
+                ds_out[m, b] = d
+
+
+@njit(cache=True)
+def _bellows_row(prm, top, base, m, i, sx, cx, sy, cy):  # pragma: no cover - compiled
+    h1 = prm[m, _H1]
+    h2 = prm[m, _H2]
+    bx = top[m, i, 0]
+    by = top[m, i, 1]
+    rx_y = cx * by - sx * h2
+    rx_z = sx * by + cx * h2
+    dx = cy * bx + sy * rx_z - base[m, i, 0]
+    dy = rx_y - base[m, i, 1]
+    dz = h1 - sy * bx + cy * rx_z - base[m, i, 2]
+    length = math.sqrt(dx * dx + dy * dy + dz * dz)
+    jx = (dx * sy * rx_y - dy * rx_z + dz * cy * rx_y) / length
+    jy = (dx * (-sy * bx + cy * rx_z) + dz * (-cy * bx - sy * rx_z)) / length
+    return length - prm[m, _FIT], jx, jy
+
+
+@njit(cache=True)
+def surface_table(coeffs, centre, half, p_agr_grid, out):  # pragma: no cover - compiled
+    """Surface coefficients of every module's model at each level of a grid.
+
+    Args:
+        coeffs: ``(N, 3, 6, 8)`` feed-forward coefficients (see :func:`ff_evaluate`).
+        centre: ``(N,)`` normalisation centres [bar].
+        half: ``(N,)`` normalisation half spans [bar].
+        p_agr_grid: ``(N, G)`` aggregate pressure levels [bar].
+        out: ``(N, G, 3, 6)`` the eq. 10 coefficients ``c0..c5`` per bellows.
+    """
+    for m in range(p_agr_grid.shape[0]):
+        for q in range(p_agr_grid.shape[1]):
+            s = (p_agr_grid[m, q] - centre[m]) / half[m]
+            for b in range(3):
+                for j in range(6):
+                    out[m, q, b, j] = _surface_row(coeffs, m, b, j, s, half[m], False)
+
+
+@njit(cache=True)
+def gravity_sag(table, prm, top, base, tilts, tau, sag_out):  # pragma: no cover - compiled
+    """Static sag ``|K(P_agr)^-1 tau|`` of every module at each level of a grid.
+
+    ``K = J^T diag(k_i(P_i)) J + k_bend I`` is the module's tilt stiffness: the bellows'
+    axial stiffness (eq. 8, at the feed-forward pressures ``P_i`` of the level and the
+    current heights) mapped through the length Jacobian ``J = dl/dalpha``, plus the
+    bending stiffness of the profile.
+
+    Args:
+        table: ``(N, G, 3, 6)`` surface coefficients per level (:func:`surface_table`).
+        prm: ``(N, C)`` packed module parameters.
+        top: ``(N, 3, 3)`` top attachment points [m].
+        base: ``(N, 3, 3)`` base attachment points [m].
+        tilts: ``(N, 2)`` current tilts [rad].
+        tau: ``(N, 2)`` gravity torques on ``(alpha_x, alpha_y)`` [N m].
+        sag_out: ``(N, G)`` sag angles [rad].
+    """
+    n = tilts.shape[0]
+    g = table.shape[1]
+    for m in range(n):
+        sx = math.sin(tilts[m, 0])
+        cx = math.cos(tilts[m, 0])
+        sy = math.sin(tilts[m, 1])
+        cy = math.cos(tilts[m, 1])
+        ax = tilts[m, 0] * _DEG
+        ay = tilts[m, 1] * _DEG
+        basis = (1.0, ax, ay, ax * ax, ax * ay, ay * ay)
+        jxs = [0.0, 0.0, 0.0]
+        jys = [0.0, 0.0, 0.0]
+        a_k = [0.0, 0.0, 0.0]
+        b_k = [0.0, 0.0, 0.0]
+        area = prm[m, _AREA]
+        for i in range(3):
+            z, jx, jy = _bellows_row(prm, top, base, m, i, sx, cx, sy, cy)
+            jxs[i] = jx
+            jys[i] = jy
+            volume = prm[m, _VOL] + area * max(z, 1e-3)
+            air = prm[m, _POLY_N] * area * area / volume
+            # k(P) = a + b P [N/m], P gauge [bar] (eq. 8 with the rubber in parallel).
+            a_k[i] = _ATM_PA * air + prm[m, _MAT_K]
+            b_k[i] = 1e5 * (air + prm[m, _SLOPE])
+        for q in range(g):
+            kxx = prm[m, _BEND_K]
+            kyy = prm[m, _BEND_K]
+            kxy = 0.0
+            for i in range(3):
+                p = 0.0
+                for j in range(6):
+                    p += table[m, q, i, j] * basis[j]
+                k = a_k[i] + b_k[i] * max(p, 0.0)
+                kxx += k * jxs[i] * jxs[i]
+                kyy += k * jys[i] * jys[i]
+                kxy += k * jxs[i] * jys[i]
+            det = kxx * kyy - kxy * kxy
+            dx = (kyy * tau[m, 0] - kxy * tau[m, 1]) / det
+            dy = (-kxy * tau[m, 0] + kxx * tau[m, 1]) / det
+            sag_out[m, q] = math.sqrt(dx * dx + dy * dy)
+
+
+@njit(cache=True)
+def minimum_level(sag, grid, max_sag, out):  # pragma: no cover - compiled
+    """Smallest level of each row of ``grid`` whose sag is within ``max_sag``.
+
+    Linear interpolation of the sag between the last failing and the first passing level;
+    ``inf`` when no level passes.
+
+    Args:
+        sag: ``(N, G)`` sag per level [rad].
+        grid: ``(N, G)`` increasing levels [bar].
+        max_sag: Allowed sag [rad].
+        out: ``(N,)`` result [bar].
+    """
+    for m in range(sag.shape[0]):
+        out[m] = math.inf
+        for i in range(sag.shape[1]):
+            if sag[m, i] <= max_sag:
+                if i == 0:
+                    out[m] = grid[m, 0]
+                else:
+                    frac = (sag[m, i - 1] - max_sag) / (sag[m, i - 1] - sag[m, i])
+                    out[m] = grid[m, i - 1] + frac * (grid[m, i] - grid[m, i - 1])
+                break
