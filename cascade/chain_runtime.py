@@ -44,6 +44,7 @@ from cascade.load_compensation import (
     CompensatedFeedForward,
     LoadCompensation,
     integral_gain_scale,
+    stability_stiffness_bar,
 )
 from cascade.model import build_chain
 from cascade.run_log import RunLogWriter
@@ -167,6 +168,12 @@ class Chain:
                                                          self.built.profiles,
                                                          self.built.stiffness_bar,
                                                          self.gain_scale, strict=True)]
+        self.min_stiffness_bar = stability_stiffness_bar(
+            self.built.model, [c.feedforward for c in self.controllers],
+            np.zeros(n), self.built.p_agr_range_bar[:, 1])
+        start_stiffness = np.maximum(self.built.stiffness_bar, self.min_stiffness_bar)
+        for ctrl, s in zip(self.controllers, start_stiffness, strict=True):
+            ctrl.set_stiffness(float(s))
         self.load_compensation = LoadCompensation(self.built.model) if load_compensation \
             else None
         rates = config.rates
@@ -191,7 +198,7 @@ class Chain:
             "control_rate_hz": rates.control_rate_hz, "physics_rate_hz": rates.physics_rate_hz})
             if log_path is not None else None)
         self.reference_tilts_rad = np.zeros((n, 2))
-        self.stiffness_target_bar = np.array(self.built.stiffness_bar, dtype=float)
+        self.stiffness_target_bar = np.array(start_stiffness, dtype=float)
         self.measured_tilts_rad = np.zeros((n, 2))
         self._rate_rad_s = np.zeros((n, 2))
         self.readback_bar = np.zeros((n, 3))
@@ -270,6 +277,7 @@ class Chain:
         Returns:
             The resolver result of the goal itself.
         """
+        goal = self._with_stable_stiffness(goal)
         result = self.resolver.solve(goal, initial_tilts_rad=self.reference_tilts_rad,
                                      initial_stiffness_bar=self.stiffness_target_bar)
         tilts, _ = _targets(result)
@@ -280,6 +288,15 @@ class Chain:
         self._motion = (goal, start, self.time_s, float(motion_time_s))
         self.last_result = result
         return result
+
+    def _with_stable_stiffness(self, goal: Goal) -> Goal:
+        """The goal with each module's ``P_agr`` request raised to its stability minimum."""
+        wanted = (np.asarray(goal.stiffness_bar, dtype=float) if goal.stiffness_bar is not None
+                  else np.asarray(self.built.stiffness_bar, dtype=float))
+        raised = np.maximum(wanted, self.min_stiffness_bar)
+        if goal.stiffness_bar is None and np.array_equal(raised, wanted):
+            return goal
+        return dataclasses.replace(goal, stiffness_bar=tuple(float(v) for v in raised))
 
     def _path_goal(self, goal: Goal, start: pin.SE3, s: float) -> Goal:
         p0, p1 = start.translation, np.asarray(goal.position_m)

@@ -92,6 +92,27 @@ class LoadCompensation:
         dp = np.einsum("nij,nj->ni", self._balance, rhs)
         return np.clip(dp, -self.max_offset_bar, self.max_offset_bar)
 
+    def tilt_stiffness(self, tilts_rad: np.ndarray, pressures_bar: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray]:
+        """Tilt stiffness of every module about its own joints (mean of x and y) [N m/rad].
+
+        Returns:
+            ``(with_gravity, bellows_only)``, each ``(N,)``: the first includes the gravity
+            gradient of the chain above (negative: the module buckles without feedback).
+        """
+        tilts = np.ascontiguousarray(tilts_rad, dtype=float)
+        p = np.ascontiguousarray(pressures_bar, dtype=float)
+        r0 = self._residual(tilts, p)
+        b0 = self.forces.static_torques(tilts, p)
+        total = np.zeros(tilts.shape[0])
+        bellows = np.zeros(tilts.shape[0])
+        for axis in range(2):
+            ti = tilts.copy()
+            ti[:, axis] += _DA_RAD
+            total += -(self._residual(ti, p)[:, axis] - r0[:, axis]) / _DA_RAD / 2.0
+            bellows += -(self.forces.static_torques(ti, p)[:, axis] - b0[:, axis]) / _DA_RAD / 2.0
+        return total, bellows
+
     def damping_offsets_bar(self, rates_rad_s: np.ndarray) -> np.ndarray:
         """Sway-damping pressure offsets ``(N, 3)`` [bar] at tilt rates ``(N, 2)`` [rad/s].
 
@@ -121,6 +142,33 @@ class CompensatedFeedForward(FeedForward):
     def base_pressures_bar(self, reference_deg: np.ndarray, stiffness_bar: float) -> np.ndarray:
         """The calibrated feed-forward alone ``(3,)`` [bar]."""
         return super().__call__(np.asarray(reference_deg, dtype=float), stiffness_bar)
+
+
+def stability_stiffness_bar(chain: ChainModel, feedforward: list[FeedForward],
+                            requested_bar: np.ndarray, p_agr_max_bar: np.ndarray,
+                            min_ratio: float = 0.15, step_bar: float = 0.25) -> np.ndarray:
+    """Smallest ``P_agr`` ``(N,)`` [bar] (not below ``requested_bar``) a module stands at.
+
+    A module low in a long chain carries the modules above it like an inverted pendulum:
+    their gravity gradient takes away tilt stiffness, and below some ``P_agr`` the module
+    buckles without feedback (its gravity-included stiffness is negative). The level chosen
+    keeps at least ``min_ratio`` of the bellows' own stiffness; modules that cannot reach it
+    get ``p_agr_max_bar``.
+    """
+    comp = LoadCompensation(chain)
+    n = chain.module_count
+    out = np.array(requested_bar, dtype=float)
+    pending = np.ones(n, dtype=bool)
+    level = out.copy()
+    while np.any(pending):
+        ff = np.array([feedforward[k](np.zeros(2), level[k]) for k in range(n)])
+        total, bellows = comp.tilt_stiffness(np.zeros((n, 2)), ff)
+        ok = total >= min_ratio * bellows
+        done = pending & (ok | (level >= p_agr_max_bar))
+        out[done] = np.minimum(level[done], p_agr_max_bar[done])
+        pending &= ~done
+        level = np.where(pending, np.minimum(level + step_bar, p_agr_max_bar), level)
+    return out
 
 
 def integral_gain_scale(chain: ChainModel) -> np.ndarray:

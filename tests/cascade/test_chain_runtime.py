@@ -1,0 +1,108 @@
+"""Closed loop on the twin: resolver, per-module FFvI, safety layers, shared chain physics."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cascade.chain_runtime import Chain, ChainRuntimeError
+from cascade.config import ChainConfig
+from cascade.goals import PoseGoal, PositionGoal
+from cascade.run_log import read_run_log
+from modules.adapters.safety import FaultCode
+from modules.adapters.sim import SimFaultInjection
+
+PATTERN = ((4.0, -3.0), (-2.0, 3.5), (3.0, 2.0))
+
+
+def reachable_goal(chain: Chain) -> PoseGoal:
+    """The tool pose of a tilt set well inside every module's range (scaled for long chains)."""
+    n = chain.module_count
+    scale = min(1.0, 3.0 / n)
+    tilts = np.radians([PATTERN[k % 3] for k in range(n)]) * scale
+    return PoseGoal.from_se3(chain.built.model.tip_pose(tilts))
+
+
+@pytest.mark.parametrize("n", [1, 3, 6])
+def test_reachable_goal_reached_within_2mm_1deg_pressures_in_range(n: int, tmp_path) -> None:
+    log = tmp_path / "run.jsonl"
+    with Chain(ChainConfig(name=f"c{n}", module_count=n), log_path=log) as chain:
+        assert chain.home()
+        outcome = chain.move_to(reachable_goal(chain), timeout_s=20.0)
+    assert outcome.resolver_status in ("reached", "clamped")
+    assert outcome.settled
+    assert outcome.position_err_mm <= 2.0
+    assert outcome.orientation_err_deg <= 1.0
+    assert outcome.status == outcome.resolver_status
+    low, high = outcome.pressure_range_bar
+    assert 0.0 <= low and high <= 5.0  # the twin's bellows pressures, every physics step
+    run = read_run_log(log)
+    assert run.end["reason"] == "completed"
+    assert run.command_bar.min() >= 0.0 and run.command_bar.max() <= 5.0
+    assert run.tilt_deg.shape[1] == n and len(run.time_s) > 100
+    assert outcome.faults == ()
+
+
+def test_stiffness_goal_changes_p_agr_and_keeps_pose() -> None:
+    with Chain(ChainConfig(name="c3", module_count=3)) as chain:
+        chain.home()
+        goal = reachable_goal(chain)
+        soft = chain.move_to(goal)
+        stiff = chain.move_to(PoseGoal.from_se3(chain.built.model.tip_pose(
+            chain.reference_tilts_rad), stiffness_bar=(12.0, 12.0, 12.0)))
+    assert soft.stiffness_bar == pytest.approx((9.0, 9.0, 9.0), abs=1e-3)
+    assert stiff.stiffness_bar == pytest.approx((12.0, 12.0, 12.0), abs=1e-3)
+    assert np.allclose(stiff.measured_p_agr_bar, 12.0, atol=0.2)
+    assert stiff.position_err_mm <= 2.0 and stiff.status == "reached"
+
+
+def test_unreachable_goal_is_flagged_and_pressures_stay_in_range() -> None:
+    with Chain(ChainConfig(name="c3", module_count=3)) as chain:
+        chain.home()
+        outcome = chain.move_to(PositionGoal((0.4, 0.0, 0.2)), timeout_s=8.0)
+    assert outcome.status == "unreachable"
+    assert outcome.position_err_mm > 100.0
+    assert 0.0 <= outcome.pressure_range_bar[0] and outcome.pressure_range_bar[1] <= 5.0
+
+
+def test_timing_statistics() -> None:
+    with Chain(ChainConfig(name="c2", module_count=2)) as chain:
+        chain.run(1.0)
+        stats = chain.timing()
+    assert stats.cycles == 100 and stats.period_ms == pytest.approx(10.0)
+    assert 0.0 < stats.median_ms <= stats.p99_ms <= stats.max_ms
+    assert stats.overruns == int(np.sum(np.asarray(chain._cycle_times_s) * 1e3 > 10.0))
+
+
+def test_step_needs_start_and_close_vents() -> None:
+    chain = Chain(ChainConfig(name="c1", module_count=1))
+    with pytest.raises(ChainRuntimeError):
+        chain.step()
+    chain.start()
+    chain.run(1.0)
+    assert chain.sim.dynamics.setpoint_bar.sum() > 1.0
+    chain.close()
+    np.testing.assert_allclose(chain.sim._setpoints_bar, 0.0)  # vented: the safe state
+    with pytest.raises(ChainRuntimeError):
+        chain.step()
+
+
+def test_interrupt_keeps_the_log(tmp_path) -> None:
+    log = tmp_path / "run.jsonl"
+    with pytest.raises(KeyboardInterrupt), Chain(ChainConfig(name="c1", module_count=1),
+                                                 log_path=log) as chain:
+        chain.run(0.5)
+        raise KeyboardInterrupt
+    run = read_run_log(log)
+    assert run.end["reason"] == "interrupted" and len(run.time_s) == 50
+
+
+def test_injected_link_loss_faults_only_that_module() -> None:
+    with Chain(ChainConfig(name="c3", module_count=3)) as chain:
+        chain.home()
+        chain.sim.inject(1, SimFaultInjection(link_lost=True))
+        outcome = chain.move_to(reachable_goal(chain), timeout_s=3.0)
+    assert chain.modules[1].fault.code is FaultCode.WATCHDOG
+    assert chain.modules[0].fault is None and chain.modules[2].fault is None
+    assert any(f.startswith("m2: watchdog") for f in outcome.faults)
+    assert outcome.status == "missed"
