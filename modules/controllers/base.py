@@ -114,11 +114,13 @@ class FeedForward:
     """The calibrated feed-forward model, extended linearly outside its ``P_agr`` range.
 
     The model's coefficients are 7th-order polynomials of ``P_agr`` fitted over the
-    calibration levels (paper: 3.6..15 bar); evaluated outside that range they diverge
-    within a bar (the paper's stiffness test starts at 3 bar). Outside the range this
-    evaluates the model at the nearest calibrated level plus the first-order term
-    ``dP/dP_agr (P_agr - level)``, which keeps the sum of pressures following ``P_agr``.
-    Tilts are used as given (the surface is only quadratic in them).
+    calibration levels (paper: 3.6..15 bar); outside that range they diverge within a bar,
+    and so does their slope at the range's ends (the paper's stiffness test starts at
+    3 bar). Outside the range this evaluates the model at the nearest calibrated level
+    and spreads the difference ``P_agr - level`` evenly over the three bellows: the
+    tilt-making pressure differences of the nearest level are kept and the sum of the
+    pressures still follows ``P_agr`` (``dP_b/dP_agr = 1/3``, the definition of the
+    aggregate pressure). Tilts are used as given (the surface is only quadratic in them).
 
     Args:
         model: The calibrated model.
@@ -138,7 +140,65 @@ class FeedForward:
         level = min(max(key[2], self.p_agr_min_bar), self.p_agr_max_bar)
         p = self.model.pressures_bar(key[0], key[1], level)
         if level != key[2]:
-            slope = self.model.jacobian(key[0], key[1], level).dp_dagr
-            p = p + slope * (key[2] - level)
+            p = p + (key[2] - level) / 3.0
         self._cache_key, self._cache_value = key, np.array(p, dtype=float)
         return self._cache_value.copy()
+
+    def pressures_at_levels(self, reference_deg: np.ndarray,
+                            levels_bar: np.ndarray) -> np.ndarray:
+        """Feed-forward pressures ``(L, 3)`` [bar] at one tilt for many ``P_agr`` levels."""
+        levels = np.asarray(levels_bar, dtype=float)
+        clamped = np.clip(levels, self.p_agr_min_bar, self.p_agr_max_bar)
+        p = self.model.pressures_bar(float(reference_deg[0]), float(reference_deg[1]), clamped)
+        return p + ((levels - clamped) / 3.0)[:, None]
+
+
+class StiffnessGovernor:
+    """Limits the aggregate-pressure request to what the module can hold at a tilt.
+
+    A module's stiffness range depends on its tilt: far from zero one bellows must be near
+    its limit and another near zero, so few aggregate pressures remain (at ``3 p_max``
+    only zero tilt is possible). The feed-forward model knows this: where it asks for a
+    pressure outside ``[margin, p_max - margin]`` the request cannot be met at this tilt.
+    Then the governor uses the nearest level (0.1 bar grid) the model can meet, so the
+    tilt reference keeps priority and the integrator is not asked to absorb an
+    infeasible feed-forward. Without any feasible level (a tilt outside the workspace)
+    it uses the level of smallest violation.
+
+    Args:
+        feedforward: The feed-forward evaluator.
+        pressure_max_bar: Regulator span [bar].
+        margin_bar: Headroom left to the integrator at both ends [bar].
+        resolution_bar: Grid step of the search [bar].
+    """
+
+    def __init__(self, feedforward: FeedForward, pressure_max_bar: float,
+                 margin_bar: float = 0.1, resolution_bar: float = 0.1) -> None:
+        self.feedforward = feedforward
+        self.pressure_max_bar = float(pressure_max_bar)
+        self.margin_bar = float(margin_bar)
+        count = int(round(3.0 * pressure_max_bar / resolution_bar)) + 1
+        self.levels_bar = np.linspace(0.0, 3.0 * pressure_max_bar, count)
+        self._cache_key: tuple[float, float, float] | None = None
+        self._cache_value = 0.0
+
+    def _violation(self, pressures_bar: np.ndarray) -> np.ndarray:
+        lo, hi = self.margin_bar, self.pressure_max_bar - self.margin_bar
+        return np.max(np.maximum(lo - pressures_bar, 0.0) + np.maximum(pressures_bar - hi, 0.0),
+                      axis=-1)
+
+    def __call__(self, reference_deg: np.ndarray, stiffness_bar: float) -> float:
+        """The aggregate pressure to use at this tilt for the request ``stiffness_bar``."""
+        if self._violation(self.feedforward(reference_deg, stiffness_bar)) == 0.0:
+            return float(stiffness_bar)
+        key = (float(reference_deg[0]), float(reference_deg[1]), float(stiffness_bar))
+        if key != self._cache_key:
+            violation = self._violation(
+                self.feedforward.pressures_at_levels(reference_deg, self.levels_bar))
+            feasible = np.nonzero(violation == 0.0)[0]
+            if feasible.size:
+                best = feasible[np.argmin(np.abs(self.levels_bar[feasible] - stiffness_bar))]
+            else:
+                best = int(np.argmin(violation))
+            self._cache_key, self._cache_value = key, float(self.levels_bar[best])
+        return self._cache_value

@@ -17,21 +17,28 @@ about 5 deg per bar of differential pressure, so ``K_i = 350`` corrects 1 deg of
 at about 0.65 bar/s, i.e. a loop time constant near 0.3 s, and ``K_i = 75`` near 1.4 s:
 the paper's "350 is fast, 75 is slow but does not overshoot".
 
-Two readings of eq. 11 are available (``integral_form``):
+Design choices beyond the paper (each a :class:`FFvIConfig` field, measured on the twin
+with ``cascade experiment``):
 
-- ``"incremental"`` (default): ``u_I = int K_i(e_t) e_l dt``. The gain scales each
-  increment, so a gain change never rescales what was already integrated (bumpless) and
-  the high gain near the target acts only on the small final error.
-- ``"product"``: ``u_I = K_i(e_t) int e_l dt``, eq. 11 literally. When the error drops from
-  a large to a small value the gain rises, and the integral accumulated during the
-  transient is multiplied by up to 350/75.
+- ``integral_form``: eq. 11 read as ``"incremental"`` (default), ``u_I = int K_i(e_t) e_l
+  dt``: the gain scales each increment, so a gain change never rescales what was already
+  integrated (bumpless); or literally as ``"product"``, ``u_I = K_i(e_t) int e_l dt``,
+  where the integral accumulated at low gain during a transient is multiplied by up to
+  350/75 once the error is small. Both coincide for a constant gain.
+- ``response_time_s``: the integrand is the length error against the response the
+  feed-forward is expected to give on its own (the reference through a first-order lag,
+  0.1 s, the twin's measured feed-forward rise), not against the raw reference; the gain
+  still follows the raw ``e_t``. Integrating the plant's travel time after each step is
+  what makes a feed-forward plus integral overshoot.
+- ``zero_sum``: the common mode of the three increments is removed, so the integrators
+  correct the tilt and leave the aggregate pressure at the stiffness request.
+- ``limit_stiffness``: a request the model cannot hold at the tilt reference is replaced
+  by the nearest level it can (:class:`~modules.controllers.base.StiffnessGovernor`).
 
-Both coincide for a constant gain. Anti-windup: an increment that would push a saturated
-bellows further out of range is not integrated (conditional integration), and the state is
-then set back so that the unsaturated command equals the saturated one (back-calculation
-with unlimited tracking gain). Optionally (``integration_limit_deg``) integration pauses
-while ``e_t`` exceeds a limit: a large error is the feed-forward's transient, not its
-residual, and integrating it only winds the integrator up.
+Anti-windup: an increment that would push a saturated bellows further out of range is not
+integrated (conditional integration), and the state is then set back so that the
+unsaturated command equals the saturated one (back-calculation with unlimited tracking
+gain): every command stays in ``[0, p_max]`` and nothing is stored beyond it.
 
 Example (one controller per module, called at the control rate)::
 
@@ -56,6 +63,7 @@ from modules.controllers.base import (
     ControllerOutput,
     FeedForward,
     LengthError,
+    StiffnessGovernor,
     check_period,
     check_tilt,
 )
@@ -77,32 +85,41 @@ class FFvIConfig:
         gain_schedule: ``K_i(e_t)`` [bar/(m s)] of the total tilt error [deg].
         integral_enabled: ``False`` gives the feed-forward alone (the paper's "I off").
         integral_form: ``"incremental"`` or ``"product"`` (see the module docstring).
-        integration_limit_deg: Pause integration while ``e_t`` exceeds this [deg]
-            (``None``: always integrate).
         ramp_shape: Shape of smooth stiffness transitions (see
             :mod:`modules.controllers.stiffness`).
         zero_sum: Remove the common mode of every integral increment. The three length
             errors of a 2-DOF module sum to almost zero, so the common mode of the
             per-bellows integrals is not observable in the tilt: it only drifts, and a
             drift changes the aggregate pressure away from the stiffness request.
+        limit_stiffness: Use the nearest aggregate pressure the feed-forward model can
+            hold at the tilt reference when the request cannot be held there (see
+            :class:`~modules.controllers.base.StiffnessGovernor`); the output's
+            ``stiffness_bar`` is the level used.
+        response_time_s: Time constant of the response the feed-forward is expected to
+            produce on its own [s]; the integrator works on the error against this
+            expected response (a first-order filter of the reference), so it corrects the
+            feed-forward's residual and not the plant's travel time (``None``: the raw
+            reference, which winds the integrator up during every step).
     """
 
     gain_schedule: GainSchedule = field(default_factory=LinearGain)
     integral_enabled: bool = True
     integral_form: str = "incremental"
-    integration_limit_deg: float | None = None
     ramp_shape: str = "minimum_jerk"
     zero_sum: bool = True
+    limit_stiffness: bool = True
+    response_time_s: float | None = 0.1
 
     def __post_init__(self) -> None:
         if self.integral_form not in INTEGRAL_FORMS:
             raise InvalidInputError("integral_form", f"'{self.integral_form}' is not one of "
                                     f"{', '.join(INTEGRAL_FORMS)}")
-        if self.integration_limit_deg is not None and not self.integration_limit_deg > 0:
-            raise InvalidInputError("integration_limit_deg", "must be > 0 or None")
         if self.ramp_shape not in RAMP_SHAPES:
             raise InvalidInputError("ramp_shape", f"'{self.ramp_shape}' is not one of "
                                     f"{', '.join(RAMP_SHAPES)}")
+        if self.response_time_s is not None and not (
+                math.isfinite(self.response_time_s) and self.response_time_s > 0):
+            raise InvalidInputError("response_time_s", "must be finite and > 0, or None")
         if not isinstance(self.gain_schedule, GainSchedule):
             raise InvalidInputError("gain_schedule", "must be callable with a 'bounds' property")
 
@@ -123,10 +140,12 @@ class FFvIController:
         self.config = config if config is not None else FFvIConfig()
         self.pressure_max_bar = float(profile.pressure_max_bar)
         self.feedforward = FeedForward(ff_model)
+        self.governor = StiffnessGovernor(self.feedforward, self.pressure_max_bar)
         self.length_error = LengthError(ModuleGeometry(profile))
         self._stiffness = StiffnessSetpoint(stiffness_bar, 3.0 * self.pressure_max_bar)
         self._integral_m_s = np.zeros(3)
         self._correction_bar = np.zeros(3)
+        self._expected_deg: np.ndarray | None = None
 
     # -- construction of the paper's configurations -------------------------------------------
     @classmethod
@@ -162,6 +181,7 @@ class FFvIController:
         """Clear the integrators and finish any stiffness ramp at its target."""
         self._integral_m_s[:] = 0.0
         self._correction_bar[:] = 0.0
+        self._expected_deg = None
         self._stiffness.reset()
 
     def set_stiffness(self, stiffness_bar: float, ramp_s: float = 0.0) -> None:
@@ -195,31 +215,38 @@ class FFvIController:
         ref = check_tilt("reference_deg", reference_deg)
         meas = check_tilt("measured_deg", measured_deg)
         dt = check_period(dt_s)
-        stiffness = self._stiffness.advance(dt)
         cfg = self.config
+        stiffness = self._stiffness.advance(dt)
+        if cfg.limit_stiffness:
+            stiffness = self.governor(ref, stiffness)
         ff = self.feedforward(ref, stiffness)
         e_l = self.length_error(ref, meas)
         e_tilt = ref - meas
+        e_integrated = e_l
+        if cfg.response_time_s is not None:
+            if self._expected_deg is None:
+                self._expected_deg = meas.copy()  # start where the module is
+            blend = 1.0 - math.exp(-dt / cfg.response_time_s)
+            self._expected_deg += blend * (ref - self._expected_deg)
+            e_integrated = self.length_error(self._expected_deg, meas)
         e_t = math.hypot(e_tilt[0], e_tilt[1])
         gain = float(cfg.gain_schedule(e_t)) if cfg.integral_enabled else 0.0
         p_max = self.pressure_max_bar
 
         if cfg.integral_enabled:
-            integrate = cfg.integration_limit_deg is None or e_t <= cfg.integration_limit_deg
-            if integrate:
-                # Conditional integration: skip the increment of a bellows whose previous
-                # command sat at a limit if it would push further out.
-                step = e_l * dt
-                if cfg.zero_sum:
-                    step = step - step.mean()
-                previous = ff + self._correction_bar
-                push_up = (previous >= p_max) & (step > 0)
-                push_down = (previous <= 0.0) & (step < 0)
-                step = np.where(push_up | push_down, 0.0, step)
-                self._integral_m_s += step
-                if cfg.integral_form == "incremental":
-                    self._correction_bar += gain * step
-            if cfg.integral_form == "product":
+            step = e_integrated * dt
+            if cfg.zero_sum:
+                step = step - step.mean()
+            # Conditional integration: no increment that pushes a bellows whose command
+            # is already at a limit further out.
+            previous = ff + self._correction_bar
+            push_up = (previous >= p_max) & (step > 0)
+            push_down = (previous <= 0.0) & (step < 0)
+            step = np.where(push_up | push_down, 0.0, step)
+            self._integral_m_s += step
+            if cfg.integral_form == "incremental":
+                self._correction_bar += gain * step
+            else:
                 self._correction_bar = gain * self._integral_m_s
         raw = ff + self._correction_bar
         pressures = np.clip(raw, 0.0, p_max)

@@ -20,7 +20,7 @@ class StepMetrics:
     """Figures of one axis' step response.
 
     Attributes:
-        rise_s: 10-90 % rise time [s].
+        rise_s: 10-90 % rise time [s] (``nan`` if 90 % is never reached).
         settling_s: Time after which the response stays within the band [s] (``inf``:
             never settled in the window).
         first_max_s: Time of the first maximum of the response [s].
@@ -99,14 +99,19 @@ def step_metrics(time_s: np.ndarray, response_deg: np.ndarray, from_deg: float,
     t = np.asarray(time_s, float) - float(time_s[0])
     y = np.asarray(response_deg, float)
     size = to_deg - from_deg
-    info = control.step_info(y - from_deg, timepts=t, final_output=size,
-                             SettlingTimeThreshold=settling_threshold)
+    try:
+        rise_s = float(control.step_info(y - from_deg, timepts=t, final_output=size,
+                                         SettlingTimeThreshold=settling_threshold)["RiseTime"])
+    except IndexError:
+        # step_info indexes the first sample past 90 % of the step: a response that
+        # never gets there (e.g. feed-forward alone with a residual) has no rise time.
+        rise_s = math.nan
     band = max(settling_threshold * abs(size), min_band_deg)
     progress = (y - from_deg) * math.copysign(1.0, size)
     overshoot_deg = max(0.0, float(np.max(progress)) - abs(size))
     iae, ise, itae = error_integrals(t, to_deg - y)
     return StepMetrics(
-        rise_s=float(info["RiseTime"]),
+        rise_s=rise_s,
         settling_s=settling_time_s(t, y, to_deg, band),
         first_max_s=first_maximum_s(t, progress, drop=max(0.1, 0.01 * abs(size))),
         overshoot_pct=100.0 * overshoot_deg / abs(size),
