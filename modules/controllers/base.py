@@ -166,20 +166,18 @@ class StiffnessGovernor:
     it uses the level of smallest violation.
 
     Args:
-        feedforward: The feed-forward evaluator.
         pressure_max_bar: Regulator span [bar].
         margin_bar: Headroom left to the integrator at both ends [bar].
         resolution_bar: Grid step of the search [bar].
     """
 
-    def __init__(self, feedforward: FeedForward, pressure_max_bar: float,
-                 margin_bar: float = 0.1, resolution_bar: float = 0.1) -> None:
-        self.feedforward = feedforward
+    def __init__(self, pressure_max_bar: float, margin_bar: float = 0.1,
+                 resolution_bar: float = 0.1) -> None:
         self.pressure_max_bar = float(pressure_max_bar)
         self.margin_bar = float(margin_bar)
         count = int(round(3.0 * pressure_max_bar / resolution_bar)) + 1
         self.levels_bar = np.linspace(0.0, 3.0 * pressure_max_bar, count)
-        self._cache_key: tuple[float, float, float] | None = None
+        self._cache_key: tuple[int, float, float, float] | None = None
         self._cache_value = 0.0
 
     def _violation(self, pressures_bar: np.ndarray) -> np.ndarray:
@@ -187,14 +185,23 @@ class StiffnessGovernor:
         return np.max(np.maximum(lo - pressures_bar, 0.0) + np.maximum(pressures_bar - hi, 0.0),
                       axis=-1)
 
-    def __call__(self, reference_deg: np.ndarray, stiffness_bar: float) -> float:
-        """The aggregate pressure to use at this tilt for the request ``stiffness_bar``."""
-        if self._violation(self.feedforward(reference_deg, stiffness_bar)) == 0.0:
+    def __call__(self, feedforward: FeedForward, reference_deg: np.ndarray,
+                 stiffness_bar: float) -> float:
+        """The aggregate pressure [bar] to use at this tilt [deg] for the request [bar].
+
+        Args:
+            feedforward: The controller's feed-forward evaluator (passed per call, so a
+                runtime may wrap or replace it).
+            reference_deg: Tilt reference [deg].
+            stiffness_bar: Requested aggregate pressure [bar].
+        """
+        if self._violation(feedforward(reference_deg, stiffness_bar)) == 0.0:
             return float(stiffness_bar)
-        key = (float(reference_deg[0]), float(reference_deg[1]), float(stiffness_bar))
+        key = (id(feedforward), float(reference_deg[0]), float(reference_deg[1]),
+               float(stiffness_bar))
         if key != self._cache_key:
             violation = self._violation(
-                self.feedforward.pressures_at_levels(reference_deg, self.levels_bar))
+                feedforward.pressures_at_levels(reference_deg, self.levels_bar))
             feasible = np.nonzero(violation == 0.0)[0]
             if feasible.size:
                 best = feasible[np.argmin(np.abs(self.levels_bar[feasible] - stiffness_bar))]

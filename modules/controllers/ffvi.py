@@ -139,8 +139,10 @@ class FFvIController:
         self.profile = profile
         self.config = config if config is not None else FFvIConfig()
         self.pressure_max_bar = float(profile.pressure_max_bar)
+        #: Feed-forward evaluator; a runtime may replace it with a subclass (e.g. one that
+        #: adds a load offset), the controller calls whatever is here.
         self.feedforward = FeedForward(ff_model)
-        self.governor = StiffnessGovernor(self.feedforward, self.pressure_max_bar)
+        self.governor = StiffnessGovernor(self.pressure_max_bar)
         self.length_error = LengthError(ModuleGeometry(profile))
         self._stiffness = StiffnessSetpoint(stiffness_bar, 3.0 * self.pressure_max_bar)
         self._integral_m_s = np.zeros(3)
@@ -218,7 +220,7 @@ class FFvIController:
         cfg = self.config
         stiffness = self._stiffness.advance(dt)
         if cfg.limit_stiffness:
-            stiffness = self.governor(ref, stiffness)
+            stiffness = self.governor(self.feedforward, ref, stiffness)
         ff = self.feedforward(ref, stiffness)
         e_l = self.length_error(ref, meas)
         e_tilt = ref - meas
