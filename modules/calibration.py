@@ -14,9 +14,12 @@ aggregate pressure, Algorithm 1 grows its tolerances and borrows points of other
 pressures (at 15 bar every bellows is at 5 bar and the reachable tilt set is a point). A
 grid node is *supported* when its region was found with the aggregate tolerance at most
 ``support_aggr_tol_bar``; a level is *valid* when at least ``min_support_fraction`` of its
-grid is supported and its surface fits Algorithm 1's output with an RMS residual of at most
-``max_surface_rms_bar`` on every bellows. The model's ``P_agr`` validity is the widest run of
-consecutive valid levels. Every level's figures are kept in the provenance.
+grid is supported and its surface fits Algorithm 1's output about as well as the other
+supported levels do (RMS residual, worst bellows, at most ``max_surface_rms_ratio`` times the
+median over the supported levels: a level where the cloud's inverse map is not quadratic,
+e.g. the twin's degenerate low-stiffness region, fits several times worse than the rest,
+while a uniformly noisy cloud raises all levels alike). The model's ``P_agr`` validity is the
+widest run of consecutive valid levels. Every level's figures are kept in the provenance.
 """
 
 from __future__ import annotations
@@ -99,8 +102,8 @@ class CalibrationSettings:
         support_aggr_tol_bar: Largest aggregate tolerance at which a grid node still
             counts as supported by the cloud [bar].
         min_support_fraction: Supported fraction a level needs to be inside the validity.
-        max_surface_rms_bar: Largest first-step RMS residual (any bellows) of a level
-            inside the validity [bar].
+        max_surface_rms_ratio: Largest first-step RMS residual (worst bellows) of a level
+            inside the validity, relative to the median over the supported levels.
     """
 
     levels_bar: tuple[float, ...] = DEFAULT_LEVELS_BAR
@@ -108,7 +111,7 @@ class CalibrationSettings:
     algorithm1: Algorithm1Params = field(default_factory=Algorithm1Params)
     support_aggr_tol_bar: float = 0.6
     min_support_fraction: float = 0.95
-    max_surface_rms_bar: float = 0.08
+    max_surface_rms_ratio: float = 3.0
 
     def __post_init__(self) -> None:
         levels = np.asarray(self.levels_bar, dtype=float)
@@ -126,7 +129,7 @@ class CalibrationSettings:
                 "algorithm1": self.algorithm1.to_dict(),
                 "support_aggr_tol_bar": self.support_aggr_tol_bar,
                 "min_support_fraction": self.min_support_fraction,
-                "max_surface_rms_bar": self.max_surface_rms_bar}
+                "max_surface_rms_ratio": self.max_surface_rms_ratio}
 
 
 @dataclass(frozen=True)
@@ -245,14 +248,17 @@ def calibrate(cloud: PointCloud, settings: CalibrationSettings = CalibrationSett
                              int(res.growth_steps.max())))
         if progress is not None:
             progress(i + 1, len(levels))
-    valid = [f.supported_fraction >= settings.min_support_fraction
-             and float(f.rms_residual_bar.max()) <= settings.max_surface_rms_bar for f in fits]
+    supported = [f.supported_fraction >= settings.min_support_fraction for f in fits]
+    worst_rms = np.array([float(f.rms_residual_bar.max()) for f in fits])
+    if not any(supported):
+        raise InvalidInputError("cloud", "no aggregate level is supported by the cloud on "
+                                f">= {settings.min_support_fraction:.0%} of the grid; use a "
+                                "smaller grid or a denser cloud")
+    rms_limit = settings.max_surface_rms_ratio * float(np.median(worst_rms[supported]))
+    valid = [ok and r <= rms_limit for ok, r in zip(supported, worst_rms, strict=True)]
     p_range = valid_range(levels, valid)
-    if p_range is None:
-        raise InvalidInputError("cloud", "no aggregate level is both supported by the cloud "
-                                f"on >= {settings.min_support_fraction:.0%} of the grid and "
-                                f"fitted within {settings.max_surface_rms_bar:g} bar RMS; use "
-                                "a smaller grid or a denser cloud")
+    if p_range is None:  # pragma: no cover - the median level always passes
+        raise InvalidInputError("cloud", "no valid aggregate level")
     grid = settings.grid
     validity = Validity(p_range, (grid.min_deg, grid.max_deg), (grid.min_deg, grid.max_deg))
     provenance = {
@@ -269,7 +275,9 @@ def calibrate(cloud: PointCloud, settings: CalibrationSettings = CalibrationSett
         "validity_rule": "P_agr range: widest run of consecutive levels whose grid is "
                          f">= {settings.min_support_fraction:.0%} supported (region found "
                          f"with aggrT <= {settings.support_aggr_tol_bar:g} bar) and whose "
-                         f"surface RMS residual is <= {settings.max_surface_rms_bar:g} bar",
+                         "surface RMS residual is <= "
+                         f"{settings.max_surface_rms_ratio:g} x the supported levels' median "
+                         f"({rms_limit:.4f} bar)",
         "second_step_weights": "inverse variance of each level's surface fit",
         "tool": f"pneutrunk-cascade {_version()}",
     }
