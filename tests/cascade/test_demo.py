@@ -1,0 +1,132 @@
+"""``cascade demo`` and ``cascade run`` end to end, and an interrupted run (SIGINT)."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cascade.cli import main
+from cascade.run_log import read_run_log
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_demo_json_every_reachable_goal_reached(capsys, tmp_path) -> None:
+    code = main(["demo", "--no-viz", "--json", "--log", str(tmp_path / "demo.jsonl")])
+    out = json.loads(capsys.readouterr().out)
+    goals = out["goals"]
+    assert code == 0 and out["ok"] and len(goals) >= 5
+    for g in goals:
+        assert set(g) >= {"status", "position_err_mm", "orientation_err_deg", "stiffness_bar"}
+        assert len(g["stiffness_bar"]) == 3
+        assert 0.0 <= g["pressure_min_bar"] and g["pressure_max_bar"] <= 5.0
+        if g["expected_reachable"]:
+            assert g["status"] in ("reached", "clamped")
+            assert g["position_err_mm"] <= 2.0
+            assert g["orientation_err_deg"] is None or g["orientation_err_deg"] <= 1.0
+        else:
+            assert g["status"] == "unreachable"
+    assert sum(not g["expected_reachable"] for g in goals) == 1
+    stiffer = next(g for g in goals if g["label"] == "stiffer")
+    assert min(stiffer["stiffness_bar"]) > max(goals[0]["stiffness_bar"])
+    run = read_run_log(tmp_path / "demo.jsonl")
+    assert run.end["reason"] == "completed"
+    assert [e["label"] for e in run.events if e["type"] == "goal_end"] == \
+        [g["label"] for g in goals]
+
+
+def _config(directory: Path, modules: int) -> Path:
+    path = directory / f"chain_{modules}.yaml"
+    path.write_text(f"name: test_{modules}\nmodule_count: {modules}\n")
+    return path
+
+
+def test_run_one_pose(capsys, tmp_path) -> None:
+    from modules.chain_model import ChainModel
+    from modules.profile import PNEUTRUNK
+
+    config = _config(tmp_path, 1)
+    tip = ChainModel([PNEUTRUNK]).tip_pose(np.radians([[4.0, -3.0]])).translation
+    code = main(["run", str(config), "--pose", *(f"{v:.6f}" for v in tip), "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0
+    assert out["status"] in ("reached", "clamped") and out["position_err_mm"] <= 2.0
+    assert out["orientation_err_deg"] is None and len(out["modules"]) == 1
+
+
+def test_demo_table_on_a_config(capsys, tmp_path) -> None:
+    code = main(["demo", "--no-viz", "--config", str(_config(tmp_path, 1))])
+    text = capsys.readouterr().out
+    assert code == 0
+    assert "P_agr per module [bar]" in text and "unreachable" in text and "stiffer" in text
+
+
+def test_run_bad_config_exits_2(capsys, tmp_path) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: x\nmodule_count: -1\n")
+    assert main(["run", str(bad), "--pose", "0", "0", "0.2"]) == 2
+    assert "bad.yaml" in capsys.readouterr().err
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                out.append(int(entry.name))
+    return out
+
+
+def _is_running(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="reads /proc")
+def test_sigint_keeps_the_log_and_leaves_no_meshcat_server(tmp_path) -> None:
+    log = tmp_path / "run.jsonl"
+    proc = subprocess.Popen([sys.executable, "-m", "cascade", "demo", "--log", str(log)],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    try:
+        server = None
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            kids = [c for c in _children(proc.pid)
+                    if b"meshcat" in Path(f"/proc/{c}/cmdline").read_bytes()]
+            if kids and log.exists() and log.read_text().count('"sample"') > 100:
+                server = kids[0]
+                break
+            assert proc.poll() is None, proc.stderr.read()
+            time.sleep(0.1)
+        assert server is not None, "the demo did not start its viewer and log in time"
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, err
+    assert "MeshCat: http://" in out
+    run = read_run_log(log)
+    assert run.end is not None and run.end["reason"] == "interrupted"
+    assert len(run.time_s) > 100 and not run.truncated_tail
+    assert np.allclose(np.diff(run.time_s), 0.01)  # every cycle up to the interrupt
+    deadline = time.monotonic() + 5
+    while _is_running(server) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not _is_running(server), "the meshcat server outlived the interrupted run"
