@@ -329,11 +329,84 @@ def load_point_cloud(path: str | Path, columns: str | Sequence[str] = DEFAULT_CO
         listed = "; ".join(str(q) for q in problems[:_MAX_LISTED])
         more = f" (and {len(problems) - _MAX_LISTED} more)" if len(problems) > _MAX_LISTED else ""
         first = problems[0]
+        what = first.reason if len(problems) == 1 else \
+            f"{len(problems)} invalid rows: {listed}{more}"
         raise DataFileError(
-            file, f"{len(problems)} invalid row(s): {listed}{more}; fix them or pass "
-            "--drop-invalid to drop them (each dropped row is reported)",
-            row=first.row, column=first.column)
+            file, f"{what}; fix the file or pass --drop-invalid to drop invalid rows (each "
+            "dropped row is reported)", row=first.row, column=first.column)
     if values.shape[0] == 0:
         raise DataFileError(file, "no valid data rows")
     return PointCloud(values[:, :2], values[:, 2:], file, hashlib.sha256(content).hexdigest(),
                       rows, tuple(problems))
+
+
+REFERENCE_COLUMNS = ("alpha_x_deg", "alpha_y_deg", "stiffness_bar")
+
+
+@dataclass(frozen=True)
+class ReferenceTable:
+    """Reference tilts and stiffnesses for batch feed-forward evaluation.
+
+    Attributes:
+        alpha_x_deg: ``(Q,)`` reference ``alpha_x`` [deg].
+        alpha_y_deg: ``(Q,)`` reference ``alpha_y`` [deg].
+        stiffness_bar: ``(Q,)`` aggregate pressure ``P_agr`` [bar].
+        rows: ``(Q,)`` 1-based file row of each reference.
+        source: The file.
+    """
+
+    alpha_x_deg: np.ndarray
+    alpha_y_deg: np.ndarray
+    stiffness_bar: np.ndarray
+    rows: np.ndarray
+    source: str
+
+
+def load_reference_table(path: str | Path) -> ReferenceTable:
+    """Read a CSV of ``alpha_x_deg, alpha_y_deg, stiffness_bar``.
+
+    A header row, if present, names the columns (any order, extra columns ignored);
+    without one the first three columns are taken in that order.
+
+    Raises:
+        DataFileError: On a missing file, a header without the needed columns, or rows that
+            are not three finite numbers (up to ten are listed with row and column).
+    """
+    p = Path(path)
+    file = str(p)
+    if not p.is_file():
+        raise DataFileError(file, "no such file")
+    table = [(i + 1, r) for i, r in enumerate(_read_csv(p))
+             if any(str(c).strip() for c in r)]
+    if not table:
+        raise DataFileError(file, "the file has no rows")
+    positions = [0, 1, 2]
+    first_row, first = table[0]
+    if any(isinstance(_number(c), str) for c in first[:3]):
+        labels = [str(c).strip() for c in first]
+        missing = [n for n in REFERENCE_COLUMNS if n not in labels]
+        if missing:
+            raise DataFileError(file, f"header lacks column(s) {missing}; need "
+                                f"{', '.join(REFERENCE_COLUMNS)}", row=first_row)
+        positions = [labels.index(n) for n in REFERENCE_COLUMNS]
+        table = table[1:]
+    values = np.empty((len(table), 3))
+    rows = np.empty(len(table), dtype=int)
+    problems: list[InvalidRow] = []
+    for n, (row_number, cells) in enumerate(table):
+        rows[n] = row_number
+        for k, (name, pos) in enumerate(zip(REFERENCE_COLUMNS, positions, strict=True)):
+            value = _number(cells[pos]) if pos < len(cells) else "missing cell"
+            if isinstance(value, str):
+                problems.append(InvalidRow(row_number, name, value))
+                break
+            values[n, k] = value
+    if problems:
+        listed = "; ".join(str(q) for q in problems[:_MAX_LISTED])
+        more = f" (and {len(problems) - _MAX_LISTED} more)" if len(problems) > _MAX_LISTED else ""
+        what = problems[0].reason if len(problems) == 1 else \
+            f"{len(problems)} invalid rows: {listed}{more}"
+        raise DataFileError(file, what, row=problems[0].row, column=problems[0].column)
+    if values.shape[0] == 0:
+        raise DataFileError(file, "no data rows")
+    return ReferenceTable(values[:, 0], values[:, 1], values[:, 2], rows, file)
