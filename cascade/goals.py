@@ -23,6 +23,9 @@ import pinocchio as pin
 
 from cascade.errors import CascadeError
 
+_POSITION_ROWS = np.array([True, True, True, False, False, False])
+_POSITION_ROWS.setflags(write=False)
+
 
 class GoalError(CascadeError, ValueError):
     """A goal is malformed (non-finite, not a rotation, zero axis, wrong size)."""
@@ -51,11 +54,15 @@ class ErrorTerm:
         error: ``e`` ``(m,)`` [m and rad].
         jacobian: ``J`` ``(m, 2N)``: change of the achieved value per tilt [m/rad, 1].
         row_is_position: ``(m,)`` True for position rows, False for orientation rows.
+        position_error_m: Distance to the target position [m].
+        orientation_error_rad: Remaining orientation angle [rad] (``None``: position goal).
     """
 
     error: np.ndarray
     jacobian: np.ndarray
     row_is_position: np.ndarray
+    position_error_m: float
+    orientation_error_rad: float | None
 
 
 @dataclass(frozen=True)
@@ -90,7 +97,11 @@ class _GoalBase:
                 raise GoalError(f"{name} must be a finite value >= 0")
 
     def _position_rows(self, pose: pin.SE3, jac6: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return np.asarray(self.position_m) - pose.translation, jac6[:3]
+        return self._target - pose.translation, jac6[:3]
+
+    @property
+    def _target(self) -> np.ndarray:
+        return np.array(self.position_m)
 
     def orientation_error_rad(self, pose: pin.SE3) -> float | None:
         """Remaining orientation error [rad] (``None`` for a position-only goal)."""
@@ -108,7 +119,7 @@ class PositionGoal(_GoalBase):
     def error_term(self, pose: pin.SE3, jac6: np.ndarray) -> ErrorTerm:
         """Error term at frame pose ``pose`` with world-aligned Jacobian ``jac6`` (6, 2N)."""
         e, j = self._position_rows(pose, jac6)
-        return ErrorTerm(e, j, np.ones(3, dtype=bool))
+        return ErrorTerm(e, j, _POSITION_ROWS[:3], float(np.sqrt(e @ e)), None)
 
 
 @dataclass(frozen=True)
@@ -148,8 +159,8 @@ class PoseGoal(_GoalBase):
         r_err = self.rotation @ pose.rotation.T
         phi = pin.log3(r_err)
         j_r = pin.Jlog3(r_err) @ jac6[3:]
-        return ErrorTerm(np.r_[e_p, phi], np.vstack([j_p, j_r]),
-                         np.r_[np.ones(3, bool), np.zeros(3, bool)])
+        return ErrorTerm(np.concatenate((e_p, phi)), np.concatenate((j_p, j_r)),
+                         _POSITION_ROWS, float(np.sqrt(e_p @ e_p)), float(np.sqrt(phi @ phi)))
 
     def orientation_error_rad(self, pose: pin.SE3) -> float:
         """Angle of the remaining rotation [rad]."""
@@ -177,9 +188,11 @@ class AxisGoal(_GoalBase):
         """Error term (position rows, then ``axis - R tool_axis`` rows)."""
         e_p, j_p = self._position_rows(pose, jac6)
         z = pose.rotation @ np.asarray(self.tool_axis)
+        a = np.asarray(self.axis)
         j_z = -pin.skew(z) @ jac6[3:]       # d(R t) = omega x (R t)
-        return ErrorTerm(np.r_[e_p, np.asarray(self.axis) - z], np.vstack([j_p, j_z]),
-                         np.r_[np.ones(3, bool), np.zeros(3, bool)])
+        angle = math.atan2(float(np.linalg.norm(np.cross(z, a))), float(z @ a))
+        return ErrorTerm(np.concatenate((e_p, a - z)), np.concatenate((j_p, j_z)),
+                         _POSITION_ROWS, float(np.sqrt(e_p @ e_p)), angle)
 
     def orientation_error_rad(self, pose: pin.SE3) -> float:
         """Angle between the tool axis and the target direction [rad]."""

@@ -160,6 +160,7 @@ class _Trial:
     werr: np.ndarray
     q: np.ndarray
     pose: pin.SE3
+    restoring: bool
 
 
 @dataclass
@@ -191,7 +192,8 @@ class _Damping:
 
     def accept(self, gain: float) -> None:
         if self.mu is not None:
-            self.mu *= max(0.1, 1.0 - (2.0 * min(gain, 1.0) - 1.0) ** 3)
+            gain = min(max(gain, 0.0), 1.0)
+            self.mu *= max(0.1, 1.0 - (2.0 * gain - 1.0) ** 3)
         self.nu = 2.0
 
     def reject(self) -> None:
@@ -228,6 +230,8 @@ class Resolver:
         self.qp = ResolverQP(n, qp_settings or QPSettings())
         self._tilt_lo = chain.tilt_limits_rad[:, :, 0].copy()
         self._tilt_hi = chain.tilt_limits_rad[:, :, 1].copy()
+        self._tilt_lo_flat = self._tilt_lo.reshape(-1)
+        self._tilt_hi_flat = self._tilt_hi.reshape(-1)
         self._s_lo = chain.p_agr_range_bar[:, 0].copy()
         self._s_hi = chain.p_agr_range_bar[:, 1].copy()
         max_bar = np.array([min(lim.pressure_max_bar, p.pressure_max_bar)
@@ -247,6 +251,30 @@ class Resolver:
         self._restart_spread = cfg.restart_spread
         self._frame_cache: dict[str, int] = {}
         self._eye = np.eye(2 * n)
+
+    # -- limits (read-only views) -------------------------------------------------------------
+    @property
+    def tilt_limits_rad(self) -> np.ndarray:
+        """Calibrated tilt range ``(N, 2, 2)``: module, axis (x, y), (min, max) [rad]."""
+        return self.chain.tilt_limits_rad.copy()
+
+    @property
+    def p_agr_range_bar(self) -> np.ndarray:
+        """``P_agr`` range of every module's model ``(N, 2)`` [bar]."""
+        return self.chain.p_agr_range_bar.copy()
+
+    @property
+    def pressure_band_bar(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lowest and highest allowed bellows pressure, each ``(N, 3)`` [bar]."""
+        return self._p_lo.copy(), self._p_hi.copy()
+
+    def minimum_stiffness_bar(self, tilts_rad: np.ndarray) -> np.ndarray:
+        """Load-dependent minimum ``P_agr`` ``(N,)`` at the given tilts [bar].
+
+        ``inf`` marks a module whose load no ``P_agr`` in its model's range carries.
+        """
+        tilts = np.asarray(tilts_rad, dtype=float).reshape(self.module_count, 2)
+        return self.load.minimum_bar(tilts, self.chain.model.tilts_to_q(tilts))
 
     # -- helpers ------------------------------------------------------------------------------
     def _frame(self, name: str) -> int:
@@ -274,7 +302,8 @@ class Resolver:
             cand = np.r_[wanted[k], grid[k]]
             t = np.repeat(tilts[k:k + 1], cand.size, axis=0)
             ff = StackedFeedForward([self.chain.feedforward[k]] * cand.size)
-            ok = np.all(self._pressure_violation(ff.pressures(t, cand)) <= 0.0, axis=1)
+            p = ff.pressures(t, cand)
+            ok = np.all((p >= self._p_lo[k]) & (p <= self._p_hi[k]), axis=1)
             if not ok.any():
                 return None
             cand = cand[ok]
@@ -318,7 +347,8 @@ class Resolver:
         return s
 
     def _merit(self, werr: np.ndarray, tilts: np.ndarray) -> float:
-        return float(werr @ werr + self._w_post2 * np.sum(tilts * tilts))
+        t = tilts.reshape(-1)
+        return float(werr @ werr + self._w_post2 * (t @ t))
 
     def _toward_preference(self, tilts: np.ndarray, stiffness: np.ndarray,
                            target: np.ndarray) -> np.ndarray:
@@ -374,20 +404,25 @@ class Resolver:
         it = self._start(tilts0.reshape(n, 2), s0)
         pref_in_range = np.clip(pref, self._s_lo, self._s_hi)
 
+        self.qp.reset_warm_start()
         solves0, failures, iterations, stalls, restarts = self.qp.solves, 0, 0, 0, 0
         lm = _Damping(self._damping)
         prev: _Trial | None = None
         best: _Best | None = None
         run_best = math.inf
+        s_floor = self._s_lo
+        weights = self._weights(goal, goal.error_term(pin.SE3.Identity(), np.zeros(
+            (6, 2 * n))).row_is_position)
         max_iter = self.settings.max_iterations
         while True:
             q, pose, jac6 = self._kinematics(it.tilts, frame)
             term = goal.error_term(pose, jac6)
-            w = self._weights(goal, term.row_is_position)
+            w = weights if term.error.size == weights.size else self._weights(
+                goal, term.row_is_position)
             werr = w * term.error
             merit = self._merit(werr, it.tilts)
             if prev is not None:
-                if merit > prev.merit:
+                if merit > prev.merit and not prev.restoring:
                     # The step made things worse: go back and damp harder (Levenberg-Marquardt).
                     lm.reject()
                     it, merit, term, w, werr, q, pose = (prev.start, prev.merit, prev.term,
@@ -400,10 +435,12 @@ class Resolver:
                 run_best, stalls = merit, 0
             else:
                 stalls += 1
-            s_lo = np.maximum(self._s_lo,
-                              np.minimum(self.load.minimum_bar(it.tilts, q), self._s_hi))
-            pos_err = goal.position_error_m(pose)
-            ori_err = goal.orientation_error_rad(pose)
+            # The load minimum only ratchets up within a run: the problem stops changing
+            # once the load is carried, and the final P_agr covers the final tilts' minimum.
+            s_lo = np.maximum(s_floor, np.minimum(self.load.minimum_bar(it.tilts, q),
+                                                  self._s_hi))
+            s_floor = s_lo
+            pos_err, ori_err = term.position_error_m, term.orientation_error_rad
             met = pos_err <= self._tol_pos and (ori_err is None or ori_err <= self._tol_ori)
             load_ok = bool(np.all(it.stiffness >= s_lo - 1e-9))
             stuck = (load_ok and stalls >= 4) or lm.exhausted
@@ -423,6 +460,7 @@ class Resolver:
                                                                          self._tilt_lo)
                 it = self._start(mid + self._restart_spread * half * u, it.stiffness)
                 lm, prev, stalls, run_best = _Damping(self._damping), None, 0, math.inf
+                s_floor = self._s_lo
                 continue
             iterations += 1
             if lm.mu is None:
@@ -436,7 +474,10 @@ class Resolver:
             cand, predicted = step
             cand.stiffness = self._toward_preference(
                 cand.tilts, cand.stiffness, np.clip(pref_in_range, s_lo, self._s_hi))
-            prev = _Trial(it, merit, predicted, term, w, werr, q, pose.copy())
+            # A step that raised P_agr to the load minimum restores feasibility: the bellows
+            # band at the higher P_agr may force tilts away from the goal, so it is not
+            # judged by the merit.
+            prev = _Trial(it, merit, predicted, term, w, werr, q, pose.copy(), not load_ok)
             it = cand
         if not met and best is not None and best.merit < merit:
             it, pos_err, ori_err, s_lo = best.iterate, best.pos_err, best.ori_err, best.s_lo
@@ -466,12 +507,15 @@ class Resolver:
         qp.set_cost(hess, self._c_s * d, g_t)
         # Variable rows: boxes intersected with the step bounds.
         lo, hi = qp.l, qp.u
-        np.clip((self._tilt_lo - it.tilts).reshape(-1), -self._step_tilt, self._step_tilt,
-                out=lo[:nt])
-        np.clip((self._tilt_hi - it.tilts).reshape(-1), -self._step_tilt, self._step_tilt,
-                out=hi[:nt])
-        np.clip(s_lo - it.stiffness, -self._step_s, self._step_s, out=lo[nt:3 * n])
-        np.clip(self._s_hi - it.stiffness, -self._step_s, self._step_s, out=hi[nt:3 * n])
+        t = it.tilts.reshape(-1)
+        np.maximum(np.minimum(self._tilt_lo_flat - t, self._step_tilt), -self._step_tilt,
+                   out=lo[:nt])
+        np.maximum(np.minimum(self._tilt_hi_flat - t, self._step_tilt), -self._step_tilt,
+                   out=hi[:nt])
+        np.maximum(np.minimum(s_lo - it.stiffness, self._step_s), -self._step_s,
+                   out=lo[nt:3 * n])
+        np.maximum(np.minimum(self._s_hi - it.stiffness, self._step_s), -self._step_s,
+                   out=hi[nt:3 * n])
         qp.set_pressure_rows(ev.dp_dtilt_bar_per_rad, ev.dp_dagr)
         margin = np.zeros((n, 3))
         cand = None
@@ -482,8 +526,9 @@ class Resolver:
             sol = qp.solve()
             if not sol.ok:
                 return None
-            cand = _Iterate(np.clip(it.tilts + sol.dq, self._tilt_lo, self._tilt_hi),
-                            np.clip(it.stiffness + sol.ds, s_lo, self._s_hi))
+            cand = _Iterate(np.minimum(np.maximum(it.tilts + sol.dq, self._tilt_lo),
+                                       self._tilt_hi),
+                            np.minimum(np.maximum(it.stiffness + sol.ds, s_lo), self._s_hi))
             viol = self._pressure_violation(self.ff.pressures(cand.tilts, cand.stiffness))
             if viol.max() <= 0.0:
                 break

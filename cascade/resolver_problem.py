@@ -46,8 +46,8 @@ class QPSettings:
         polishing: Polish the active set after ADMM.
     """
 
-    eps_abs: float = 1e-5
-    eps_rel: float = 1e-5
+    eps_abs: float = 1e-7
+    eps_rel: float = 1e-7
     max_iter: int = 4000
     polishing: bool = False
 
@@ -81,6 +81,7 @@ class ResolverQP:
 
     def __init__(self, module_count: int, settings: QPSettings | None = None) -> None:
         settings = settings or QPSettings()
+        self.settings = settings
         n = module_count
         self.module_count = n
         self.nt = 2 * n
@@ -141,6 +142,10 @@ class ResolverQP:
         """
         self._ax[:self.nt, 1:] = np.swapaxes(dp_dtilt, 1, 2).reshape(self.nt, 3)
         self._ax[self.nt:, 1:] = dp_ds
+
+    def reset_warm_start(self) -> None:
+        """Start the next solve from zero primal and dual iterates."""
+        self._solver.warm_start(x=np.zeros(self.nx), y=np.zeros(self.l.size))
 
     def solve(self) -> QPSolution:
         """Push the values into OSQP (in place) and solve, checking the status."""
