@@ -307,9 +307,23 @@ class ChainConfig(BaseModel):
         return len(self.modules)
 
 
+DEFAULT_CONFIG_NAME = "default"
+
+
 def default_config() -> ChainConfig:
     """The built-in chain: three ``pneutrunk`` modules with their shipped feed-forward model."""
     return ChainConfig(name="pneutrunk_3", module_count=3)
+
+
+def config_from_argument(value: str | Path) -> ChainConfig:
+    """The config a CLI argument names: a YAML path, or ``default`` for the built-in one.
+
+    Raises:
+        ConfigError: As :func:`load_config`.
+    """
+    if str(value) == DEFAULT_CONFIG_NAME:
+        return default_config()
+    return load_config(value)
 
 
 # -- loading ----------------------------------------------------------------------------------

@@ -1,0 +1,51 @@
+"""``cascade bench [--json]``: resolver speed and accuracy against pin-pink."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``bench``."""
+    parser = subparsers.add_parser(
+        "bench", help="benchmark the resolver against pin-pink on the same goals",
+        description="Solve the same random reachable tip poses from zero tilt with the OSQP "
+                    "resolver and with pin-pink (tilt limits only), in the same run; report "
+                    "median and p95 time per goal and the worst residual. Needs pin-pink.")
+    parser.add_argument("--sizes", type=int, nargs="+", default=[3, 10, 20], metavar="N",
+                        help="chain sizes (module counts)")
+    parser.add_argument("--goals", type=int, default=40, help="goals per size")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the random goals")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.set_defaults(func=run_bench)
+
+
+def run_bench(args: argparse.Namespace) -> int:
+    """Run ``cascade bench``."""
+    from cascade.bench import run
+    from cascade.cli.output import format_table, print_json, progress_bar
+    from modules.errors import InvalidInputError
+
+    if not 1 <= args.goals <= 10_000:
+        raise InvalidInputError("--goals", "must be within 1..10000")
+    if any(not 1 <= n <= 200 for n in args.sizes):
+        raise InvalidInputError("--sizes", "module counts must be within 1..200")
+    bar = progress_bar(len(args.sizes), "bench", enabled=not args.json)
+
+    def progress(done: int, total: int) -> None:
+        bar.n = done
+        bar.refresh()
+
+    rows = run(args.sizes, args.goals, args.seed, progress=progress)
+    bar.close()
+    if args.json:
+        print_json({"resolver": rows})
+        return 0
+    print(format_table(
+        ("modules", "ours median [ms]", "ours p95 [ms]", "ours max err [mm]", "converged",
+         "pink median [ms]", "pink p95 [ms]", "pink max err [mm]", "pink converged",
+         "speed-up"),
+        [(r["modules"], r["solve_ms_median"], r["solve_ms_p95"], r["position_err_mm"],
+          r["converged"], r["pink_solve_ms_median"], r["pink_solve_ms_p95"],
+          r["pink_position_err_mm"], r["pink_converged"], r["speedup_median"]) for r in rows]))
+    return 0

@@ -1,0 +1,85 @@
+"""``cascade resolve CONFIG --pose X Y Z [--rpy-deg R P Y | --axis X Y Z]``: per-module targets."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``resolve``."""
+    parser = subparsers.add_parser(
+        "resolve", help="split an end-effector goal into per-module targets (OSQP resolver)",
+        description="Resolve one tip goal into tilt and aggregate-pressure targets per module, "
+                    "with the bellows pressures the feed-forward models predict. With no "
+                    "--rpy-deg or --axis the goal is position only.")
+    parser.add_argument("config", help="chain YAML, or 'default' for the built-in 3 modules")
+    parser.add_argument("--pose", type=float, nargs=3, metavar=("X", "Y", "Z"), required=True,
+                        help="tip position in the world [m]")
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("--rpy-deg", type=float, nargs=3, metavar=("R", "P", "Y"),
+                       help="tip orientation, fixed-axis roll-pitch-yaw [deg]")
+    group.add_argument("--axis", type=float, nargs=3, metavar=("X", "Y", "Z"),
+                       help="direction the tool z axis should point to")
+    parser.add_argument("--stiffness-bar", type=float, nargs="+", metavar="BAR",
+                        help="requested P_agr per module (default: the config's) [bar]")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.set_defaults(func=run_resolve)
+
+
+def make_goal(args: argparse.Namespace):  # noqa: ANN201 - a Goal
+    """The goal the options describe."""
+    from cascade.goals import AxisGoal, PoseGoal, PositionGoal
+
+    stiffness = None if args.stiffness_bar is None else tuple(args.stiffness_bar)
+    if args.rpy_deg is not None:
+        return PoseGoal.from_rpy(tuple(args.pose), tuple(math.radians(a) for a in args.rpy_deg),
+                                 stiffness_bar=stiffness)
+    if args.axis is not None:
+        return AxisGoal(tuple(args.pose), axis=tuple(args.axis), stiffness_bar=stiffness)
+    return PositionGoal(tuple(args.pose), stiffness_bar=stiffness)
+
+
+def result_dict(result) -> dict:  # noqa: ANN001 - a ResolverResult
+    """The JSON view of a resolver result (degrees at the edge)."""
+    ori = result.orientation_error_deg
+    return {
+        "status": result.status,
+        "position_err_mm": result.position_error_mm,
+        "orientation_err_deg": ori,
+        "iterations": result.iterations,
+        "solve_ms": result.solve_time_s * 1e3,
+        "modules": [{"alpha_x_deg": m.alpha_x_deg, "alpha_y_deg": m.alpha_y_deg,
+                     "stiffness_bar": m.stiffness_bar,
+                     "pressures_bar": list(m.pressures_bar),
+                     "min_stiffness_bar": m.min_stiffness_bar
+                     if math.isfinite(m.min_stiffness_bar) else None}
+                    for m in result.modules],
+    }
+
+
+def run_resolve(args: argparse.Namespace) -> int:
+    """Run ``cascade resolve``."""
+    from cascade.cli.output import format_table, print_json
+    from cascade.config import config_from_argument
+    from cascade.model import build_chain
+    from cascade.resolver import Resolver
+
+    resolver = Resolver(build_chain(config_from_argument(args.config)))
+    result = resolver.solve(make_goal(args))
+    out = result_dict(result)
+    if args.json:
+        print_json(out)
+        return 0
+    ori = "-" if result.orientation_error_deg is None else \
+        f"{result.orientation_error_deg:.4f} deg"
+    print(f"status: {result.status}; residual {result.position_error_mm:.4f} mm, {ori}; "
+          f"{result.iterations} iterations, {result.solve_time_s * 1e3:.2f} ms")
+    print(format_table(
+        ("module", "alpha_x [deg]", "alpha_y [deg]", "P_agr [bar]", "min P_agr [bar]",
+         "pressures [bar]"),
+        [(k + 1, m["alpha_x_deg"], m["alpha_y_deg"], m["stiffness_bar"],
+          "-" if m["min_stiffness_bar"] is None else m["min_stiffness_bar"],
+          " ".join(f"{p:.3f}" for p in m["pressures_bar"]))
+         for k, m in enumerate(out["modules"])]))
+    return 0

@@ -1,0 +1,37 @@
+# The default PneuTrunk chain: three modules in series, a short tool, every setting spelled out.
+name: pneutrunk_3
+module_count: 3
+module_defaults:
+  profile: pneutrunk
+  feedforward: default      # 'default', 'twin' (calibrate from the twin, cached) or a JSON file
+  stiffness_bar: 9.0        # preferred P_agr per module [bar]
+  adapter: sim
+rates:
+  task_rate_hz: 50          # resolver
+  control_rate_hz: 100      # per-module FFvI
+  physics_rate_hz: 1000     # twin integration (an integer multiple of the control rate)
+resolver:
+  weights:
+    position_per_m: 1.0
+    orientation_per_rad: 0.2
+    damping: 0.001
+    regularisation: 1.0e-7
+    posture_per_rad: 1.0e-5
+    stiffness_step: 0.001
+  limits:
+    max_step_tilt_deg: 6.0
+    max_step_stiffness_bar: 3.0
+    pressure_min_bar: 0.0
+    pressure_max_bar: 5.0
+    max_gravity_sag_deg: 2.0
+  position_tolerance_mm: 0.01
+  orientation_tolerance_deg: 0.005
+  max_iterations: 60
+  restarts: 4
+tool_offset_m: [0.0, 0.0, 0.0]
+payload:
+  mass_kg: 0.0
+  offset_m: [0.0, 0.0, 0.0]
+viewer:
+  enabled: false
+  trail: true
