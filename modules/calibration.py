@@ -104,6 +104,7 @@ class CalibrationSettings:
         min_support_fraction: Supported fraction a level needs to be inside the validity.
         max_surface_rms_ratio: Largest first-step RMS residual (worst bellows) of a level
             inside the validity, relative to the median over the supported levels.
+        surface_rms_floor_bar: RMS residual that always passes that test [bar].
     """
 
     levels_bar: tuple[float, ...] = DEFAULT_LEVELS_BAR
@@ -112,6 +113,7 @@ class CalibrationSettings:
     support_aggr_tol_bar: float = 0.6
     min_support_fraction: float = 0.95
     max_surface_rms_ratio: float = 3.0
+    surface_rms_floor_bar: float = 0.01
 
     def __post_init__(self) -> None:
         levels = np.asarray(self.levels_bar, dtype=float)
@@ -129,7 +131,8 @@ class CalibrationSettings:
                 "algorithm1": self.algorithm1.to_dict(),
                 "support_aggr_tol_bar": self.support_aggr_tol_bar,
                 "min_support_fraction": self.min_support_fraction,
-                "max_surface_rms_ratio": self.max_surface_rms_ratio}
+                "max_surface_rms_ratio": self.max_surface_rms_ratio,
+                "surface_rms_floor_bar": self.surface_rms_floor_bar}
 
 
 @dataclass(frozen=True)
@@ -254,7 +257,9 @@ def calibrate(cloud: PointCloud, settings: CalibrationSettings = CalibrationSett
         raise InvalidInputError("cloud", "no aggregate level is supported by the cloud on "
                                 f">= {settings.min_support_fraction:.0%} of the grid; use a "
                                 "smaller grid or a denser cloud")
-    rms_limit = settings.max_surface_rms_ratio * float(np.median(worst_rms[supported]))
+    # The floor keeps exact (synthetic) clouds, whose residuals are round-off, all valid.
+    rms_limit = max(settings.max_surface_rms_ratio * float(np.median(worst_rms[supported])),
+                    settings.surface_rms_floor_bar)
     valid = [ok and r <= rms_limit for ok, r in zip(supported, worst_rms, strict=True)]
     p_range = valid_range(levels, valid)
     if p_range is None:  # pragma: no cover - the median level always passes
