@@ -193,8 +193,10 @@ class ResolverConfig(BaseModel):
         position_tolerance_mm: Converged when the position error is below this [mm].
         orientation_tolerance_deg: ... and the orientation error below this [deg].
         max_iterations: Iteration cap per goal (all restarts together).
-        restarts: Restarts from a perturbed start when the iteration stalls short of the
-            goal (a local minimum, typically at a singular configuration).
+        restarts: Restarts from another start when the iteration stalls short of the goal
+            (a local minimum, typically near a singular configuration of the chain).
+        restart_below_mm: Only restart when the stalled position residual is below this
+            [mm]; farther goals are taken as unreachable at once.
         restart_spread: Restart points are drawn uniformly from this fraction of every tilt
             range (deterministically: the same goal gives the same result) [1].
     """
@@ -205,8 +207,9 @@ class ResolverConfig(BaseModel):
     limits: ResolverLimits = ResolverLimits()
     position_tolerance_mm: float = Field(default=0.01, gt=0.0)
     orientation_tolerance_deg: float = Field(default=0.005, gt=0.0)
-    max_iterations: int = Field(default=60, ge=1, le=10_000)
-    restarts: int = Field(default=4, ge=0, le=100)
+    max_iterations: int = Field(default=150, ge=1, le=10_000)
+    restarts: int = Field(default=10, ge=0, le=100)
+    restart_below_mm: float = Field(default=5.0, gt=0.0)
     restart_spread: float = Field(default=0.5, gt=0.0, le=1.0)
 
 

@@ -249,6 +249,7 @@ class Resolver:
         self._tol_pos = cfg.position_tolerance_mm * 1e-3
         self._tol_ori = math.radians(cfg.orientation_tolerance_deg)
         self._restart_spread = cfg.restart_spread
+        self._restart_below_m = cfg.restart_below_mm * 1e-3
         self._frame_cache: dict[str, int] = {}
         self._eye = np.eye(2 * n)
 
@@ -445,7 +446,8 @@ class Resolver:
             load_ok = bool(np.all(it.stiffness >= s_lo - 1e-9))
             stuck = (load_ok and stalls >= 4) or lm.exhausted
             if (load_ok and met) or iterations >= max_iter or stuck:
-                if met or not stuck or restarts >= self.settings.restarts:
+                if met or not stuck or restarts >= self.settings.restarts or \
+                        pos_err > self._restart_below_m:
                     break
                 # A local minimum short of the goal (typically a singular configuration of
                 # the chain): remember it and restart from a deterministic perturbation.

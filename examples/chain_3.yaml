@@ -26,8 +26,9 @@ resolver:
     max_gravity_sag_deg: 2.0
   position_tolerance_mm: 0.01
   orientation_tolerance_deg: 0.005
-  max_iterations: 60
-  restarts: 4
+  max_iterations: 150
+  restarts: 10             # restarts from other starts when stalled short of the goal
+  restart_below_mm: 5.0    # ... but only if the residual is below this
 tool_offset_m: [0.0, 0.0, 0.0]
 payload:
   mass_kg: 0.0
