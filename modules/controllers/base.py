@@ -100,14 +100,13 @@ class LengthError:
 
     def __call__(self, reference_deg: np.ndarray, measured_deg: np.ndarray) -> np.ndarray:
         """``l(reference) - l(measured)``, shape ``(3,)`` [m]."""
-        lengths = self.geometry.bellows_lengths(
-            np.radians([reference_deg[0], measured_deg[0]]),
-            np.radians([reference_deg[1], measured_deg[1]]))
+        lengths = self.lengths_m(np.stack([reference_deg, measured_deg]))
         return lengths[0] - lengths[1]
 
-    def lengths_m(self, tilt_deg: np.ndarray) -> np.ndarray:
-        """Bellows lengths at a tilt, shape ``(3,)`` [m]."""
-        return self.geometry.bellows_lengths(math.radians(tilt_deg[0]), math.radians(tilt_deg[1]))
+    def lengths_m(self, tilts_deg: np.ndarray) -> np.ndarray:
+        """Bellows lengths at tilts ``(..., 2)`` [deg], shape ``(..., 3)`` [m] (one call)."""
+        rad = np.radians(np.asarray(tilts_deg, dtype=float))
+        return self.geometry.bellows_lengths(rad[..., 0], rad[..., 1])
 
 
 class FeedForward:
@@ -129,20 +128,23 @@ class FeedForward:
     def __init__(self, model: FeedForwardModel) -> None:
         self.model = model
         self.p_agr_min_bar, self.p_agr_max_bar = (float(v) for v in model.validity.p_agr_range_bar)
-        self._cache_key: tuple[float, float, float] | None = None
-        self._cache_value = np.zeros(3)
+        self._level: float | None = None
+        self._surface = np.zeros((3, 6))
 
     def __call__(self, reference_deg: np.ndarray, stiffness_bar: float) -> np.ndarray:
         """Feed-forward pressures ``(3,)`` [bar] (not yet clamped to the regulator range)."""
-        key = (float(reference_deg[0]), float(reference_deg[1]), float(stiffness_bar))
-        if key == self._cache_key:
-            return self._cache_value.copy()
-        level = min(max(key[2], self.p_agr_min_bar), self.p_agr_max_bar)
-        p = self.model.pressures_bar(key[0], key[1], level)
-        if level != key[2]:
-            p = p + (key[2] - level) / 3.0
-        self._cache_key, self._cache_value = key, np.array(p, dtype=float)
-        return self._cache_value.copy()
+        ax, ay, requested = float(reference_deg[0]), float(reference_deg[1]), float(stiffness_bar)
+        level = min(max(requested, self.p_agr_min_bar), self.p_agr_max_bar)
+        if level != self._level:
+            # The surface coefficients depend on P_agr only, which changes only during
+            # stiffness transitions: evaluate the 7th-order polynomials once per level.
+            self._surface = self.model.surface_coefficients(level)
+            self._level = level
+        basis = np.array([1.0, ax, ay, ax * ax, ax * ay, ay * ay])
+        p = self._surface @ basis
+        if level != requested:
+            p += (requested - level) / 3.0
+        return p
 
     def pressures_at_levels(self, reference_deg: np.ndarray,
                             levels_bar: np.ndarray) -> np.ndarray:

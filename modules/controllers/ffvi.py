@@ -222,15 +222,18 @@ class FFvIController:
         if cfg.limit_stiffness:
             stiffness = self.governor(self.feedforward, ref, stiffness)
         ff = self.feedforward(ref, stiffness)
-        e_l = self.length_error(ref, meas)
         e_tilt = ref - meas
-        e_integrated = e_l
         if cfg.response_time_s is not None:
             if self._expected_deg is None:
                 self._expected_deg = meas.copy()  # start where the module is
             blend = 1.0 - math.exp(-dt / cfg.response_time_s)
             self._expected_deg += blend * (ref - self._expected_deg)
-            e_integrated = self.length_error(self._expected_deg, meas)
+            lengths = self.length_error.lengths_m(np.stack([ref, meas, self._expected_deg]))
+            e_integrated = lengths[2] - lengths[1]
+        else:
+            lengths = self.length_error.lengths_m(np.stack([ref, meas]))
+            e_integrated = lengths[0] - lengths[1]
+        e_l = lengths[0] - lengths[1]
         e_t = math.hypot(e_tilt[0], e_tilt[1])
         gain = float(cfg.gain_schedule(e_t)) if cfg.integral_enabled else 0.0
         p_max = self.pressure_max_bar

@@ -122,8 +122,11 @@ class LinearGain:
 
     def __call__(self, e_t_deg: float | np.ndarray) -> float | np.ndarray:
         """Gain [bar/(m s)] at the total tilt error ``e_t_deg`` [deg] (scalar or array)."""
-        e = _error(e_t_deg)
         lo, hi = self.bounds
+        if isinstance(e_t_deg, float):  # the controller's per-step call: no numpy overhead
+            e = abs(e_t_deg) if math.isfinite(e_t_deg) else 1e6
+            return min(max(self.slope * min(e, 1e6) + self.intercept, lo), hi)
+        e = _error(e_t_deg)
         k = np.clip(self.slope * np.minimum(e, 1e6) + self.intercept, lo, hi)
         return _as_output(k, e_t_deg)
 
