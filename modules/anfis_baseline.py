@@ -120,10 +120,17 @@ def train_anfis(cloud: PointCloud, settings: AnfisSettings = AnfisSettings()) ->
     t0 = time.perf_counter()
     networks = []
     rmse = np.empty(3)
+    # The universe of discourse is the tilt box (and the band): the membership functions
+    # then cover the whole range the network answers for, even a constant input.
+    box = tuple(float(v) for v in settings.tilt_box_deg)
+    ranges = {0: {"range": box}, 1: {"range": box}}
+    if settings.include_aggregate:
+        ranges[2] = {"range": (settings.band_centre_bar - settings.band_half_width_bar,
+                               settings.band_centre_bar + settings.band_half_width_bar)}
     for b in range(3):
         net = ANFISRegressor(n_mfs=settings.n_mfs, mf_type="bell", optimizer="hybrid",
                              epochs=settings.epochs, learning_rate=settings.learning_rate,
-                             random_state=settings.seed, verbose=False)
+                             random_state=settings.seed, verbose=False, inputs_config=ranges)
         net.fit(x, y[:, b])
         rmse[b] = float(np.sqrt(np.mean((net.predict(x) - y[:, b]) ** 2)))
         networks.append(net)

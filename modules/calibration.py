@@ -110,7 +110,7 @@ class CalibrationSettings:
     levels_bar: tuple[float, ...] = DEFAULT_LEVELS_BAR
     grid: ReferenceGrid = field(default_factory=ReferenceGrid)
     algorithm1: Algorithm1Params = field(default_factory=Algorithm1Params)
-    support_aggr_tol_bar: float = 0.6
+    support_aggr_tol_bar: float = 0.45
     min_support_fraction: float = 0.95
     max_surface_rms_ratio: float = 3.0
     surface_rms_floor_bar: float = 0.01
