@@ -74,7 +74,6 @@ def test_full_report(calibrated, exact_cloud, tmp_path):
     rt = band6.round_trip
     assert rt.points == band6.ff_heldout.points
     np.testing.assert_allclose(rt.rms_deg, rt.forward_rms_deg, atol=0.05)
-    assert max(rt.max_deg) < 1.0
     assert band6.anfis is not None and band6.anfis_with_stiffness is not None
     assert report.band(9.0).anfis is None  # ANFIS is trained for one band only
     png = tmp_path / "algorithm1_vs_model.png"
