@@ -198,7 +198,8 @@ class ResolverConfig(BaseModel):
         restart_below_mm: Only restart when the stalled position residual is below this
             [mm]; farther goals are taken as unreachable at once.
         restart_spread: Restart points are drawn uniformly from this fraction of every tilt
-            range (deterministically: the same goal gives the same result) [1].
+            range on odd restarts and from the whole range on even ones (deterministically:
+            the same goal gives the same result) [1].
     """
 
     model_config = _STRICT

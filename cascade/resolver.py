@@ -446,8 +446,9 @@ class Resolver:
             load_ok = bool(np.all(it.stiffness >= s_lo - 1e-9))
             stuck = (load_ok and stalls >= 4) or lm.exhausted
             if (load_ok and met) or iterations >= max_iter or stuck:
+                closest = pos_err if best is None else min(pos_err, best.pos_err)
                 if met or not stuck or restarts >= self.settings.restarts or \
-                        pos_err > self._restart_below_m:
+                        closest > self._restart_below_m:
                     break
                 # A local minimum short of the goal (typically a singular configuration of
                 # the chain): remember it and restart from a deterministic perturbation.
@@ -456,11 +457,12 @@ class Resolver:
                                  pos_err, ori_err, s_lo)
                 restarts += 1
                 # Restart from a deterministic random point of the tilt box (kicks around
-                # the minimum fall back into it).
+                # the minimum fall back into it), alternating the inner part and the whole.
                 u = np.random.default_rng(restarts).uniform(-1.0, 1.0, it.tilts.shape)
                 mid, half = 0.5 * (self._tilt_hi + self._tilt_lo), 0.5 * (self._tilt_hi -
                                                                          self._tilt_lo)
-                it = self._start(mid + self._restart_spread * half * u, it.stiffness)
+                spread = self._restart_spread if restarts % 2 else 1.0
+                it = self._start(mid + spread * half * u, it.stiffness)
                 lm, prev, stalls, run_best = _Damping(self._damping), None, 0, math.inf
                 s_floor = self._s_lo
                 continue

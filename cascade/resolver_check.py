@@ -68,18 +68,23 @@ def check_targets(resolver: Resolver, tilts_rad: np.ndarray,
     return TargetCheck(bool(np.all(np.isfinite(p))), tilt, p_agr, load, pressure)
 
 
-def sample_feasible_targets(resolver: Resolver, rng: np.random.Generator,
-                            spread: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+def sample_feasible_targets(resolver: Resolver, rng: np.random.Generator | None = None,
+                            spread: float = 1.0,
+                            fractions: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Random tilts and ``P_agr`` that satisfy every limit of ``resolver``.
 
-    Tilts are drawn uniformly from ``spread`` times each calibrated range; a module for
-    which no ``P_agr`` of its model's grid satisfies the bellows band and the load minimum
-    has its tilts shrunk by 0.7 and the search repeats (the load depends on every tilt).
+    Tilts are drawn uniformly from ``spread`` times each calibrated range (or placed at the
+    given ``fractions`` of it); a module for which no ``P_agr`` level of the load rule's grid
+    satisfies the bellows band and the load minimum has its tilts shrunk by 0.7 and the
+    search repeats (the load depends on every tilt).
 
     Args:
         resolver: The resolver whose limits apply.
-        rng: Random generator.
+        rng: Random generator for the tilts and the choice among feasible levels; without
+            it, ``fractions`` are required and the feasible level nearest each module's
+            preferred stiffness is taken.
         spread: Fraction of each tilt range to draw from, in ``(0, 1]``.
+        fractions: ``(N, 2)`` positions in ``[-1, 1]`` within each range (instead of drawing).
 
     Returns:
         ``(tilts (N, 2) [rad], stiffness (N,) [bar])`` with :func:`check_targets` ok.
@@ -87,9 +92,14 @@ def sample_feasible_targets(resolver: Resolver, rng: np.random.Generator,
     n = resolver.module_count
     lim = resolver.tilt_limits_rad
     mid, half = lim.mean(axis=2), 0.5 * (lim[:, :, 1] - lim[:, :, 0])
-    tilts = mid + spread * half * rng.uniform(-1.0, 1.0, (n, 2))
+    if fractions is None:
+        if rng is None:
+            raise ValueError("give rng or fractions")
+        fractions = rng.uniform(-1.0, 1.0, (n, 2))
+    tilts = mid + spread * half * np.clip(np.asarray(fractions, float).reshape(n, 2), -1, 1)
     grid = resolver.load.grid_bar
     lo, hi = resolver.pressure_band_bar
+    pref = resolver.chain.stiffness_bar
     s = np.empty(n)
     for _ in range(60):
         s_min = resolver.minimum_stiffness_bar(tilts)
@@ -98,14 +108,14 @@ def sample_feasible_targets(resolver: Resolver, rng: np.random.Generator,
             levels = grid[k][grid[k] >= s_min[k]]
             if levels.size:
                 t = np.repeat(tilts[k:k + 1], levels.size, axis=0)
-                sub = _single_module(resolver, k, levels.size)
-                p = sub.pressures(t, levels)
-                ok = np.all((p >= lo[k]) & (p <= hi[k]), axis=1)
-                levels = levels[ok]
-            if levels.size:
-                s[k] = levels[rng.integers(levels.size)]
-            else:
+                p = _single_module(resolver, k, levels.size).pressures(t, levels)
+                levels = levels[np.all((p >= lo[k]) & (p <= hi[k]), axis=1)]
+            if not levels.size:
                 bad[k] = True
+            elif rng is None:
+                s[k] = levels[np.argmin(np.abs(levels - pref[k]))]
+            else:
+                s[k] = levels[rng.integers(levels.size)]
         if not bad.any() and check_targets(resolver, tilts, s).ok():
             return tilts, s
         tilts = np.where(bad[:, None], 0.7 * tilts, tilts)
