@@ -92,8 +92,11 @@ class PinkIK:
                 "install it with: pip install pin-pink") from None
 
         self._pink = pink
-        # qpsolvers converts Pink's dense matrices on every call and warns each time.
+        # qpsolvers converts Pink's dense matrices on every call and warns each time, and
+        # calls OSQP's solve without raise_error (a pending-deprecation warning per call).
         warnings.filterwarnings("ignore", module="qpsolvers")
+        warnings.filterwarnings("ignore", message="The default value of raise_error",
+                                category=PendingDeprecationWarning)
         self.model = pin.Model(chain.model.model)
         idx = chain.model.tilt_q_index
         lo = self.model.lowerPositionLimit.copy()

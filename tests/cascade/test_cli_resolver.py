@@ -1,0 +1,130 @@
+"""``cascade urdf``, ``fk``, ``resolve`` and ``bench`` as a user runs them."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from cascade.cli import main
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def run(capsys, *argv: str) -> tuple[int, str, str]:
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_urdf_to_file_matches_the_checked_in_one(capsys, tmp_path):
+    target = tmp_path / "chain.urdf"
+    code, _, err = run(capsys, "urdf", "default", "-o", str(target))
+    assert code == 0 and "wrote" in err
+    assert target.read_text() == (REPO / "urdf" / "pneutrunk_3.urdf").read_text()
+
+
+def test_urdf_of_an_example_to_stdout(capsys):
+    code, out, _ = run(capsys, "urdf", str(REPO / "examples" / "chain_6.yaml"))
+    assert code == 0
+    assert pin.buildModelFromXML(out).nq == 12
+
+
+def test_fk_json_is_the_pinocchio_pose(capsys, default_chain):
+    tilts_deg = [5.0, -3.0, 2.0, 4.0, -6.0, 1.0]
+    code, out, _ = run(capsys, "fk", "default", "--tilts-deg", *map(str, tilts_deg), "--json")
+    assert code == 0
+    data = json.loads(out)
+    pose = default_chain.model.tip_pose(np.radians(np.reshape(tilts_deg, (3, 2))))
+    assert data["position_m"] == pytest.approx(pose.translation, abs=1e-12)
+    assert np.radians(data["rpy_deg"]) == pytest.approx(pin.rpy.matrixToRpy(pose.rotation))
+
+
+def test_fk_table_output(capsys):
+    code, out, _ = run(capsys, "fk", "default", "--tilts-deg", *["0"] * 6)
+    assert code == 0 and "0.480000" in out
+
+
+@pytest.mark.parametrize("tilts", [["1", "2"], ["0", "0", "0", "0", "0", "nan"]])
+def test_fk_rejects_bad_tilts_with_exit_2(capsys, tilts):
+    code, _, err = run(capsys, "fk", "default", "--tilts-deg", *tilts)
+    assert code == 2 and "--tilts-deg" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("orientation", [[], ["--rpy-deg"], ["--axis"]])
+def test_resolve_reaches_the_pose_of_feasible_tilts(capsys, orientation):
+    tilts_deg = [4.0, -3.0, 2.0, 5.0, -4.0, 1.0]
+    _, out, _ = run(capsys, "fk", "default", "--tilts-deg", *map(str, tilts_deg), "--json")
+    pose = json.loads(out)
+    extra = []
+    if orientation == ["--rpy-deg"]:
+        extra = ["--rpy-deg", *map(str, pose["rpy_deg"])]
+    elif orientation == ["--axis"]:
+        rot = pin.rpy.rpyToMatrix(*np.radians(pose["rpy_deg"]))
+        extra = ["--axis", *map(str, rot[:, 2])]
+    code, out, _ = run(capsys, "resolve", "default", "--pose", *map(str, pose["position_m"]),
+                       *extra, "--json")
+    assert code == 0
+    data = json.loads(out)
+    assert data["status"] in ("reached", "clamped")
+    assert data["position_err_mm"] <= 0.1
+    if orientation:
+        assert data["orientation_err_deg"] <= 0.05
+    else:
+        assert data["orientation_err_deg"] is None
+    assert len(data["modules"]) == 3
+    for m in data["modules"]:
+        assert set(m) >= {"alpha_x_deg", "alpha_y_deg", "stiffness_bar", "pressures_bar"}
+        assert all(0.0 <= p <= 5.0 for p in m["pressures_bar"])
+        assert math.isclose(sum(m["pressures_bar"]), m["stiffness_bar"], rel_tol=0.05)
+
+
+def test_resolve_reports_an_unreachable_goal(capsys):
+    code, out, _ = run(capsys, "resolve", "default", "--pose", "0", "0", "1.5")
+    assert code == 0
+    assert "status: unreachable" in out and "mm" in out
+
+
+BAD_CONFIGS = {
+    "missing field": ("module_count: 2\n", 1, "name"),
+    "unknown field": ("name: c\nmodule_count: 2\ncolour: red\n", 3, "colour"),
+    "wrong type": ("name: c\nmodule_count: 2\npayload:\n  mass_kg: heavy\n", 4,
+                   "payload.mass_kg"),
+    "negative count": ("name: c\nmodule_count: -1\n", 2, "module_count"),
+    "missing model file": ("name: c\nmodules:\n  - feedforward: gone.json\n", 3,
+                           "modules[0].feedforward"),
+}
+
+
+@pytest.mark.parametrize("command", [["urdf"], ["resolve", "--pose", "0", "0", "0.4"],
+                                     ["fk", "--tilts-deg", "0", "0"]])
+@pytest.mark.parametrize("case", sorted(BAD_CONFIGS))
+def test_config_errors_exit_2_with_file_line_and_field(capsys, tmp_path, command, case):
+    text, line, field = BAD_CONFIGS[case]
+    path = tmp_path / "chain.yaml"
+    path.write_text(text)
+    code, out, err = run(capsys, command[0], str(path), *command[1:])
+    assert code == 2 and out == ""
+    assert len(err.strip().splitlines()) == 1
+    assert f"{path}:{line}: {field}:" in err
+
+
+def test_missing_config_file_exits_2(capsys, tmp_path):
+    code, _, err = run(capsys, "resolve", str(tmp_path / "nope.yaml"), "--pose", "0", "0", "1")
+    assert code == 2 and "nope.yaml" in err and "cannot read" in err
+
+
+def test_bench_json_compares_with_pink(capsys):
+    code, out, _ = run(capsys, "bench", "--sizes", "2", "--goals", "3", "--json")
+    assert code == 0
+    (row,) = json.loads(out)["resolver"]
+    assert row["modules"] == 2 and row["goals"] == 3
+    for key in ("solve_ms_median", "solve_ms_p95", "position_err_mm", "pink_solve_ms_median",
+                "pink_position_err_mm"):
+        assert math.isfinite(row[key]) and row[key] >= 0.0
+    assert row["solve_ms_p95"] >= row["solve_ms_median"] > 0.0
+    assert row["converged"] == 1.0 and row["position_err_mm"] <= 0.01
