@@ -30,8 +30,9 @@ with ``cascade experiment``):
   0.1 s, the twin's measured feed-forward rise), not against the raw reference; the gain
   still follows the raw ``e_t``. Integrating the plant's travel time after each step is
   what makes a feed-forward plus integral overshoot.
-- ``zero_sum``: the common mode of the three increments is removed, so the integrators
-  correct the tilt and leave the aggregate pressure at the stiffness request.
+- ``zero_sum``: the common mode of the three increments is removed (and a common mode
+  left by saturation bled out), so the integrators correct the tilt and leave the
+  aggregate pressure at the stiffness request.
 - ``limit_stiffness``: a request the model cannot hold at the tilt reference is replaced
   by the nearest level it can (:class:`~modules.controllers.base.StiffnessGovernor`).
 
@@ -75,6 +76,8 @@ from modules.geometry import ModuleGeometry
 from modules.profile import ModuleProfile
 
 INTEGRAL_FORMS: tuple[str, ...] = ("incremental", "product")
+#: Time constant of bleeding out a saturation-made common mode of the correction [s].
+COMMON_MODE_BLEED_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -87,10 +90,12 @@ class FFvIConfig:
         integral_form: ``"incremental"`` or ``"product"`` (see the module docstring).
         ramp_shape: Shape of smooth stiffness transitions (see
             :mod:`modules.controllers.stiffness`).
-        zero_sum: Remove the common mode of every integral increment. The three length
-            errors of a 2-DOF module sum to almost zero, so the common mode of the
-            per-bellows integrals is not observable in the tilt: it only drifts, and a
-            drift changes the aggregate pressure away from the stiffness request.
+        zero_sum: Remove the common mode of every integral increment, and bleed out (time
+            constant 1 s) a common mode that the back-calculation left during saturation
+            once every bellows is back in range. The three length errors of a 2-DOF module
+            sum to almost zero, so the common mode of the per-bellows integrals is not
+            observable in the tilt: it only drifts, and a drift moves the aggregate
+            pressure away from the stiffness request.
         limit_stiffness: Use the nearest aggregate pressure the feed-forward model can
             hold at the tilt reference when the request cannot be held there (see
             :class:`~modules.controllers.base.StiffnessGovernor`); the output's
@@ -253,6 +258,11 @@ class FFvIController:
                 self._correction_bar += gain * step
             else:
                 self._correction_bar = gain * self._integral_m_s
+            if cfg.zero_sum and not (np.any(previous >= p_max) or np.any(previous <= 0.0)):
+                # A common mode left by the back-calculation during saturation is not a
+                # tilt correction: bleed it out once the bellows are back in range.
+                common = self._correction_bar.mean()
+                self._correction_bar -= (1.0 - math.exp(-dt / COMMON_MODE_BLEED_S)) * common
         raw = ff + self._correction_bar
         pressures = np.clip(raw, 0.0, p_max)
         saturated = raw != pressures

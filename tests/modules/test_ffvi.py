@@ -187,3 +187,13 @@ def test_invalid_inputs_rejected(make, ref, meas, dt):
 def test_invalid_config_rejected(config):
     with pytest.raises(InvalidInputError):
         FFvIConfig(**config)
+
+
+def test_common_mode_from_saturation_bleeds_out(make):
+    ctrl = make()
+    saturate(ctrl, 2.0)
+    ref = (2.0, -1.0)
+    for _ in range(800):
+        out = ctrl.update(ref, ref, DT)
+    assert not out.saturated.any()
+    assert out.pressures_bar.sum() == pytest.approx(out.feedforward_bar.sum(), abs=0.02)
