@@ -4,9 +4,10 @@ Rate. The controller runs at 100 Hz (10 ms) by default: the fastest standard cyc
 class of a B&R PLC that the lab's controller would be placed in (task class #1, 10 ms by
 default). It is also what the plant needs: the regulators' fill time constant is 60 ms
 and the fastest tilt rise about 0.4 s, so a 10 ms period is more than 6 samples per
-regulator time constant and adds under 2 deg of phase at the loop's crossover (about
-3 rad/s). Commands go out through a zero-order hold; by default with one period of I/O
-delay, as a PLC writes its outputs at the end of the cycle in which it read the inputs.
+regulator time constant; the hold and the I/O delay (15 ms together) cost about 3 deg of
+phase at the integral loop's crossover (about 4 rad/s with ``K_i = 350``). Commands go
+out through a zero-order hold; by default with one period of I/O delay, as a PLC writes
+its outputs at the end of the cycle in which it read the inputs.
 
 Each control period: read the potentiometers (noise, ADC steps), call
 ``controller.update``, queue the command, apply the command that is due, and advance the

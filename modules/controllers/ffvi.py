@@ -12,10 +12,10 @@
 
 Units of the gain. The paper applies ``K_i`` to the integral of a length error in metres
 and gets bar, so ``K_i`` is in bar/(m s): the integral ``int e_l dt`` is in m s. On the
-PneuTrunk geometry 1 deg of tilt is about 1.9 mm of bellows length, and the module moves
-about 5 deg per bar of differential pressure, so ``K_i = 350`` corrects 1 deg of residual
-at about 0.65 bar/s, i.e. a loop time constant near 0.3 s, and ``K_i = 75`` near 1.4 s:
-the paper's "350 is fast, 75 is slow but does not overshoot".
+PneuTrunk geometry 1 deg of tilt about x is 1.86 mm of bellows-1 length, and the shipped
+model asks 0.16 bar/deg of that bellows at zero tilt (about 6 deg per bar), so
+``K_i = 350`` corrects 1 deg of residual at 0.65 bar/s, a loop time constant near 0.25 s,
+and ``K_i = 75`` near 1.2 s: the paper's "350 is fast, 75 is slow but does not overshoot".
 
 Design choices beyond the paper (each a :class:`FFvIConfig` field, measured on the twin
 with ``cascade experiment``):
