@@ -147,14 +147,17 @@ class Chain:
         viewer_rate_hz: Viewer updates per simulated second [Hz].
         stiffness_ramp_s: Duration of a stiffness change requested by a goal [s].
         tilt_speed_deg_s: Largest module tilt rate the task-space path asks for [deg/s].
-        load_compensation: Add the load feed-forward of :mod:`cascade.load_compensation`.
+        load_compensation: Add the load feed-forward and the sway damping of
+            :mod:`cascade.load_compensation`.
+        sway_damping_ratio: Damping ratio the sway damping aims at per module.
     """
 
     def __init__(self, config: ChainConfig, *, seed: int | None = 0,
                  log_path: str | Path | None = None, viewer: object | None = None,
                  realtime: bool = False, safety: Sequence[SafetyConfig] | None = None,
                  viewer_rate_hz: float = 25.0, stiffness_ramp_s: float = 1.5,
-                 tilt_speed_deg_s: float = 15.0, load_compensation: bool = True) -> None:
+                 tilt_speed_deg_s: float = 15.0, load_compensation: bool = True,
+                 sway_damping_ratio: float = 1.5) -> None:
         from cascade.resolver import Resolver
 
         self.config = config
@@ -174,8 +177,9 @@ class Chain:
         start_stiffness = np.maximum(self.built.stiffness_bar, self.min_stiffness_bar)
         for ctrl, s in zip(self.controllers, start_stiffness, strict=True):
             ctrl.set_stiffness(float(s))
-        self.load_compensation = LoadCompensation(self.built.model) if load_compensation \
-            else None
+        self.load_compensation = (LoadCompensation(self.built.model,
+                                                   damping_ratio=sway_damping_ratio)
+                                  if load_compensation else None)
         rates = config.rates
         self.control_period_s = 1.0 / rates.control_rate_hz
         self.task_every = max(1, int(round(rates.control_rate_hz / rates.task_rate_hz)))
@@ -223,6 +227,7 @@ class Chain:
             m.configure()
             m.activate()
         self._started = True
+        self._update_load_compensation()
         self._wall_start = time.perf_counter()
 
     def close(self, reason: str = "completed") -> None:
@@ -327,19 +332,21 @@ class Chain:
                 ramp = self.stiffness_ramp_s if big else self.task_every * self.control_period_s
                 ctrl.set_stiffness(float(stiffness[k]), ramp_s=ramp)
         self.stiffness_target_bar = stiffness
-        self._update_load_compensation()
+        self._update_load_compensation(refresh_damping=s >= 1.0 or self._task_cycles % 10 == 0)
         if s >= 1.0:
             self.last_result = result
             self._motion = None
         self._task_cycles += 1
 
-    def _update_load_compensation(self) -> None:
+    def _update_load_compensation(self, refresh_damping: bool = True) -> None:
         if self.load_compensation is None:
             return
         ref_deg = np.degrees(self.reference_tilts_rad)
-        ff = np.array([ctrl.feedforward.base_pressures_bar(ref_deg[k], self.stiffness_target_bar[k])
+        ff = np.array([ctrl.feedforward.base_pressures_bar(ref_deg[k],
+                                                           self.stiffness_target_bar[k])
                        for k, ctrl in enumerate(self.controllers)])
-        offsets = self.load_compensation.offsets_bar(self.reference_tilts_rad, ff)
+        offsets = self.load_compensation.offsets_bar(self.reference_tilts_rad, ff,
+                                                     refresh_damping)
         for k, ctrl in enumerate(self.controllers):
             ctrl.feedforward.offset_bar = offsets[k]
 
@@ -401,8 +408,8 @@ class Chain:
         """Run for ``duration_s`` of chain time [s]."""
         self.step(int(round(duration_s / self.control_period_s)))
 
-    def settle(self, timeout_s: float = 8.0, tolerance_deg: float = 0.08,
-               hold_s: float = 0.4, window_s: float = 0.1) -> bool:
+    def settle(self, timeout_s: float = 8.0, tolerance_deg: float = 0.05,
+               hold_s: float = 0.5, window_s: float = 0.2) -> bool:
         """Run until settled (or ``timeout_s`` passes); returns whether it settled.
 
         Settled: the path is done and every module's tilt error, averaged over ``window_s``,

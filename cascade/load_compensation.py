@@ -24,6 +24,7 @@ from modules.chain_model import ChainModel
 from modules.controllers.base import FeedForward
 
 _DP_BAR = 0.05
+STIFFNESS_FLOOR_RATIO = 0.15
 _DA_RAD = 1e-3
 
 
@@ -34,10 +35,13 @@ class LoadCompensation:
         chain: The chain model (profiles, Pinocchio model).
         max_offset_bar: Largest offset per bellows [bar].
         damping_ratio: Damping ratio the sway damping aims at per module (0: none).
+        max_damped_rad_s: Above this sway frequency the damping ratio rolls off as
+            ``(max / omega)^2`` (the regulators, about 0.4 s to full pressure, cannot follow
+            faster sway) [rad/s].
     """
 
     def __init__(self, chain: ChainModel, max_offset_bar: float = 1.5,
-                 damping_ratio: float = 0.6) -> None:
+                 damping_ratio: float = 1.5, max_damped_rad_s: float = 10.0) -> None:
         self.chain = chain
         self.model = chain.model
         self.data = chain.model.createData()
@@ -45,6 +49,7 @@ class LoadCompensation:
         self.max_offset_bar = float(max_offset_bar)
         self._idx = chain.tilt_q_index
         self.damping_ratio = float(damping_ratio)
+        self.max_damped_rad_s = float(max_damped_rad_s)
         data = chain.model.createData()
         m = pin.crba(chain.model, data, np.zeros(chain.model.nq))
         self.inertia_kg_m2 = np.array([0.5 * (m[i, i] + m[j, j]) for i, j in self._idx])
@@ -57,38 +62,44 @@ class LoadCompensation:
         gravity = pin.computeGeneralizedGravity(self.model, self.data, q)[self._idx]
         return self.forces.static_torques(tilts, p) - gravity
 
-    def offsets_bar(self, tilts_rad: np.ndarray, pressures_bar: np.ndarray) -> np.ndarray:
+    def offsets_bar(self, tilts_rad: np.ndarray, pressures_bar: np.ndarray,
+                    refresh_damping: bool = True) -> np.ndarray:
         """Offsets ``(N, 3)`` [bar] to add to the feed-forward ``pressures_bar`` ``(N, 3)``.
 
-        Also refreshes the torque-to-pressure map and the sway damping used by
-        :meth:`damping_offsets_bar`.
+        Also refreshes the torque-to-pressure map used by :meth:`damping_offsets_bar`, and
+        with ``refresh_damping`` the sway damping coefficients (from the tilt stiffness).
         """
         tilts = np.ascontiguousarray(tilts_rad, dtype=float)
         p = np.ascontiguousarray(pressures_bar, dtype=float)
         n = tilts.shape[0]
-        r0 = self._residual(tilts, p)
+        q = self.chain.tilts_to_q(tilts)
+        gravity = pin.computeGeneralizedGravity(self.model, self.data, q)[self._idx]
+        heights = self.forces.heights(tilts)
+        b0 = self.forces.static_torques(tilts, p, heights)
         d = np.empty((n, 2, 3))
-        for i in range(3):
+        for i in range(3):  # gravity does not depend on the pressures
             pi = p.copy()
             pi[:, i] += _DP_BAR
-            d[:, :, i] = (self._residual(tilts, pi) - r0) / _DP_BAR
+            d[:, :, i] = (self.forces.static_torques(tilts, pi, heights) - b0) / _DP_BAR
         a = np.concatenate([d, np.ones((n, 1, 3))], axis=1)
         try:
             self._balance = np.linalg.inv(a)
         except np.linalg.LinAlgError:
             self._balance = np.zeros((n, 3, 3))
             return np.zeros_like(p)
-        # Tilt stiffness of each module about its own joints, gravity included (negative
-        # gradient of the residual torque), for the sway damping.
-        stiffness = np.zeros(n)
-        for axis in range(2):
-            ti = tilts.copy()
-            ti[:, axis] += _DA_RAD
-            stiffness += -(self._residual(ti, p)[:, axis] - r0[:, axis]) / _DA_RAD / 2.0
-        stiffness = np.maximum(stiffness, 0.0)
-        self.damping_nm_s_per_rad = 2.0 * self.damping_ratio * np.sqrt(stiffness *
-                                                                        self.inertia_kg_m2)
-        rhs = np.concatenate([-r0, np.zeros((n, 1))], axis=1)
+        if refresh_damping:
+            total, bellows = self.tilt_stiffness(tilts, p)
+            # A module near buckling (gravity eating its stiffness) needs the damping most:
+            # size it on at least a fraction of the bellows' own stiffness.
+            stiffness = np.maximum(total, STIFFNESS_FLOOR_RATIO * np.maximum(bellows, 0.0))
+            omega = np.sqrt(stiffness / self.inertia_kg_m2)
+            c = 2.0 * self.damping_ratio * np.sqrt(stiffness * self.inertia_kg_m2)
+            # Full damping only for sway the regulators can follow; above their bandwidth a
+            # rate feedback through their lag adds phase more than damping: roll off as
+            # (omega_max / omega)^2.
+            rolloff = np.minimum(1.0, (self.max_damped_rad_s / np.maximum(omega, 1e-9)) ** 2)
+            self.damping_nm_s_per_rad = c * rolloff
+        rhs = np.concatenate([gravity - b0, np.zeros((n, 1))], axis=1)
         dp = np.einsum("nij,nj->ni", self._balance, rhs)
         return np.clip(dp, -self.max_offset_bar, self.max_offset_bar)
 
@@ -127,6 +138,10 @@ class LoadCompensation:
 class CompensatedFeedForward(FeedForward):
     """The calibrated feed-forward plus a load offset set from outside (task rate).
 
+    Evaluates the same model as :class:`~modules.controllers.base.FeedForward` (eq. 10,
+    extended the same way outside the ``P_agr`` range), with the polynomial evaluated
+    directly on precomputed arrays: it runs every control cycle of every module.
+
     Args:
         base: The module's feed-forward evaluator.
     """
@@ -134,19 +149,32 @@ class CompensatedFeedForward(FeedForward):
     def __init__(self, base: FeedForward) -> None:
         super().__init__(base.model)
         self.offset_bar = np.zeros(3)
-
-    def __call__(self, reference_deg: np.ndarray, stiffness_bar: float) -> np.ndarray:
-        """Feed-forward pressures plus the load offset ``(3,)`` [bar] (not clamped)."""
-        return super().__call__(reference_deg, stiffness_bar) + self.offset_bar
+        m = base.model
+        self._coeffs = np.ascontiguousarray(m.coefficients.reshape(-1, m.coefficients.shape[2]))
+        self._centre = float(m.p_agr_centre_bar)
+        self._half = float(m.p_agr_half_span_bar)
+        self._orders = np.arange(m.coefficients.shape[2], dtype=float)
 
     def base_pressures_bar(self, reference_deg: np.ndarray, stiffness_bar: float) -> np.ndarray:
         """The calibrated feed-forward alone ``(3,)`` [bar]."""
-        return super().__call__(np.asarray(reference_deg, dtype=float), stiffness_bar)
+        ax, ay = float(reference_deg[0]), float(reference_deg[1])
+        level = min(max(float(stiffness_bar), self.p_agr_min_bar), self.p_agr_max_bar)
+        powers = ((level - self._centre) / self._half) ** self._orders
+        surface = (self._coeffs @ powers).reshape(3, 6)
+        p = surface @ np.array([1.0, ax, ay, ax * ax, ax * ay, ay * ay])
+        if level != stiffness_bar:
+            p = p + (float(stiffness_bar) - level) / 3.0
+        return p
+
+    def __call__(self, reference_deg: np.ndarray, stiffness_bar: float) -> np.ndarray:
+        """Feed-forward pressures plus the load offset ``(3,)`` [bar] (not clamped)."""
+        return self.base_pressures_bar(reference_deg, stiffness_bar) + self.offset_bar
 
 
 def stability_stiffness_bar(chain: ChainModel, feedforward: list[FeedForward],
                             requested_bar: np.ndarray, p_agr_max_bar: np.ndarray,
-                            min_ratio: float = 0.15, step_bar: float = 0.25) -> np.ndarray:
+                            min_ratio: float = STIFFNESS_FLOOR_RATIO,
+                            step_bar: float = 0.25) -> np.ndarray:
     """Smallest ``P_agr`` ``(N,)`` [bar] (not below ``requested_bar``) a module stands at.
 
     A module low in a long chain carries the modules above it like an inverted pendulum:

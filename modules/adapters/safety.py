@@ -20,7 +20,8 @@ The software is not the emergency stop: a hardware exhaust valve is required.
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -158,10 +159,10 @@ class SafetyCounters:
 
 @dataclass
 class _Monitor:
-    last_tilts_rad: np.ndarray | None = None
+    last_tilts_rad: tuple[float, float] | None = None
     last_time_s: float = 0.0
     unchanged_since_s: float = 0.0
-    diff_anchor_bar: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    diff_anchor_bar: tuple[float, float, float] = (0.0, 0.0, 0.0)
     tracking_since_s: float | None = None
 
 
@@ -293,15 +294,25 @@ class SafetyLayer:
             self._check_watchdog(now, "no valid command (non-finite commands)")
             return self.applied_bar.copy()
         cfg = self.config
-        low, high = p < 0.0, p > cfg.pressure_limit_bar
-        self.counters.clamped_low += int(low.sum())
-        self.counters.clamped_high += int(high.sum())
-        p = np.clip(p, 0.0, cfg.pressure_limit_bar)
+        limit = cfg.pressure_limit_bar
         dt = 0.0 if self._last_applied_s is None else max(now - self._last_applied_s, 0.0)
         step = cfg.slew_limit_bar_per_s * dt
-        limited = np.abs(p - self.applied_bar) > step + 1e-12
-        self.counters.slew_limited += int(limited.sum())
-        p = np.clip(p, self.applied_bar - step, self.applied_bar + step)
+        counters, prev = self.counters, self.applied_bar
+        out = np.empty(3)
+        for i in range(3):
+            v = float(p[i])
+            if v < 0.0:
+                v = 0.0
+                counters.clamped_low += 1
+            elif v > limit:
+                v = limit
+                counters.clamped_high += 1
+            lo, hi = prev[i] - step, prev[i] + step
+            if v < lo - 1e-12 or v > hi + 1e-12:
+                v = min(max(v, lo), hi)
+                counters.slew_limited += 1
+            out[i] = v
+        p = out
         self._armed = True
         self._last_valid_command_s = now
         if self._send(p):
@@ -352,45 +363,51 @@ class SafetyLayer:
                        now)
 
     def _reset_monitor(self, reading: ModuleReading, now: float) -> None:
-        self._mon = _Monitor(last_tilts_rad=np.array(reading.tilts_rad, dtype=float),
+        self._mon = _Monitor(last_tilts_rad=(float(reading.tilts_rad[0]),
+                                             float(reading.tilts_rad[1])),
                              last_time_s=now, unchanged_since_s=now,
                              diff_anchor_bar=_differential(reading.pressures_bar))
 
     def _check_plausibility(self, reading: ModuleReading, now: float) -> None:
+        # Scalar arithmetic on purpose: this runs every control cycle of every module.
         cfg, mon = self.config, self._mon
-        tilts_deg = np.degrees(np.asarray(reading.tilts_rad, dtype=float))
-        band = np.asarray(cfg.tilt_band_deg)
-        outside = (tilts_deg < band[:, 0]) | (tilts_deg > band[:, 1])
-        if np.any(outside):
-            axis = "xy"[int(np.argmax(outside))]
-            self._trip(FaultCode.SENSOR_OUT_OF_BAND,
-                       f"tilt {axis} reads {tilts_deg[int(np.argmax(outside))]:.2f} deg, "
-                       f"outside {band[int(np.argmax(outside))].tolist()} deg", now)
-            return
+        tx, ty = math.degrees(reading.tilts_rad[0]), math.degrees(reading.tilts_rad[1])
+        (xlo, xhi), (ylo, yhi) = cfg.tilt_band_deg
+        for axis, value, lo, hi in (("x", tx, xlo, xhi), ("y", ty, ylo, yhi)):
+            if not lo <= value <= hi:
+                self._trip(FaultCode.SENSOR_OUT_OF_BAND,
+                           f"tilt {axis} reads {value:.2f} deg, outside [{lo}, {hi}] deg", now)
+                return
+        p = reading.pressures_bar
+        p1, p2, p3 = float(p[0]), float(p[1]), float(p[2])
         if mon.last_tilts_rad is not None:
             dt = max(now - mon.last_time_s, 0.0)
-            delta_deg = np.abs(tilts_deg - np.degrees(mon.last_tilts_rad))
+            dx = abs(tx - math.degrees(mon.last_tilts_rad[0]))
+            dy = abs(ty - math.degrees(mon.last_tilts_rad[1]))
             limit = cfg.jump_floor_deg + cfg.jump_rate_deg_per_s * dt
-            if np.any(delta_deg > limit):
+            if dx > limit or dy > limit:
                 self._trip(FaultCode.SENSOR_JUMP,
-                           f"tilt jumped {delta_deg.max():.2f} deg in {dt * 1e3:.1f} ms "
+                           f"tilt jumped {max(dx, dy):.2f} deg in {dt * 1e3:.1f} ms "
                            f"(limit {limit:.2f} deg)", now)
                 return
-            diff = _differential(reading.pressures_bar)
-            if np.any(delta_deg > 0.0):
+            mean = (p1 + p2 + p3) / 3.0
+            diff = (p1 - mean, p2 - mean, p3 - mean)
+            if dx > 0.0 or dy > 0.0:
                 mon.unchanged_since_s = now
                 mon.diff_anchor_bar = diff
             elif now - mon.unchanged_since_s >= cfg.stuck_time_s:
-                moved = float(np.max(np.abs(diff - mon.diff_anchor_bar)))
+                a = mon.diff_anchor_bar
+                moved = max(abs(diff[0] - a[0]), abs(diff[1] - a[1]), abs(diff[2] - a[2]))
                 if moved >= cfg.stuck_pressure_change_bar:
                     self._trip(FaultCode.SENSOR_STUCK,
                                f"tilt reading unchanged for {now - mon.unchanged_since_s:.2f} s "
                                f"while the differential pressure moved {moved:.2f} bar", now)
                     return
-        mon.last_tilts_rad = np.array(reading.tilts_rad, dtype=float)
+        mon.last_tilts_rad = (float(reading.tilts_rad[0]), float(reading.tilts_rad[1]))
         mon.last_time_s = now
         if self._armed:
-            err = float(np.max(np.abs(np.asarray(reading.pressures_bar) - self.applied_bar)))
+            c = self.applied_bar
+            err = max(abs(p1 - c[0]), abs(p2 - c[1]), abs(p3 - c[2]))
             if err <= cfg.tracking_tolerance_bar:
                 mon.tracking_since_s = None
             elif mon.tracking_since_s is None:
@@ -401,6 +418,7 @@ class SafetyLayer:
                            f"{now - mon.tracking_since_s:.2f} s", now)
 
 
-def _differential(pressures_bar: np.ndarray) -> np.ndarray:
-    p = np.asarray(pressures_bar, dtype=float)
-    return p - p.mean()
+def _differential(pressures_bar: np.ndarray) -> tuple[float, float, float]:
+    p1, p2, p3 = (float(v) for v in pressures_bar)
+    mean = (p1 + p2 + p3) / 3.0
+    return (p1 - mean, p2 - mean, p3 - mean)
