@@ -28,7 +28,8 @@ class Setup:
 
     Attributes:
         profile: Module profile of the twin and the controllers.
-        ff_model: Feed-forward model (default: the one shipped for the profile).
+        ff_model: Feed-forward model (default: the one shipped for the profile, loaded
+            when the setup is made).
         loop: Loop timing.
         seed: Base seed of the sensor noise (each run derives its own).
     """
@@ -38,10 +39,13 @@ class Setup:
     loop: LoopConfig = field(default_factory=LoopConfig)
     seed: int = 1
 
+    def __post_init__(self) -> None:
+        if self.ff_model is None:
+            # Resolved once here, so every run of an experiment uses the same model.
+            object.__setattr__(self, "ff_model", load_default_model(self.profile.name))
+
     def model(self) -> FeedForwardModel:
         """The feed-forward model in use."""
-        if self.ff_model is None:
-            object.__setattr__(self, "ff_model", load_default_model(self.profile.name))
         return self.ff_model  # type: ignore[return-value]
 
     def controller(self, name: str, stiffness_bar: float) -> TiltController:
