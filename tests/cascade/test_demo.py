@@ -130,3 +130,16 @@ def test_sigint_keeps_the_log_and_leaves_no_meshcat_server(tmp_path) -> None:
     while _is_running(server) and time.monotonic() < deadline:
         time.sleep(0.05)
     assert not _is_running(server), "the meshcat server outlived the interrupted run"
+
+
+def test_api_example_runs_headless(capsys, tmp_path) -> None:
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("api_example", ROOT / "examples" /
+                                                  "api_example.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert module.main([str(_config(tmp_path, 2)), "--log", str(tmp_path / "api.jsonl")]) == 0
+    lines = [line for line in capsys.readouterr().out.splitlines() if " mm" in line]
+    assert len(lines) == 4 and all(" reached " in line for line in lines)
+    assert read_run_log(tmp_path / "api.jsonl").end["reason"] == "completed"
