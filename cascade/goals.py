@@ -15,6 +15,7 @@ the position weight [1/m], orientation rows the orientation weight [1/rad]).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -99,7 +100,7 @@ class _GoalBase:
     def _position_rows(self, pose: pin.SE3, jac6: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return self._target - pose.translation, jac6[:3]
 
-    @property
+    @functools.cached_property
     def _target(self) -> np.ndarray:
         return np.array(self.position_m)
 

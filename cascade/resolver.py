@@ -50,6 +50,7 @@ from cascade.errors import CascadeError
 from cascade.goals import ErrorTerm, Goal, GoalError
 from cascade.model import Chain
 from cascade.resolver_feedforward import StackedFeedForward
+from cascade.resolver_kernels import band_violation, fill_bounds
 from cascade.resolver_load import LoadRule
 from cascade.resolver_problem import QPSettings, ResolverQP
 
@@ -108,6 +109,8 @@ class ResolverResult:
         tip_rotation: Achieved orientation ``R_world_frame`` (3 x 3).
         iterations: Resolver iterations.
         qp_solves: OSQP solves (including re-solves after tightening).
+        unconstrained_steps: Iterations whose QP solution was the unconstrained minimiser
+            (feasible for every constraint, so OSQP was not needed).
         qp_failures: Solves whose status was not ``solved`` (their step was discarded).
         solve_time_s: Wall time of the call [s].
     """
@@ -123,6 +126,7 @@ class ResolverResult:
     tip_rotation: np.ndarray
     iterations: int
     qp_solves: int
+    unconstrained_steps: int
     qp_failures: int
     solve_time_s: float
 
@@ -238,6 +242,8 @@ class Resolver:
                             for p in chain.profiles])
         self._p_lo = np.full((n, 3), lim.pressure_min_bar)
         self._p_hi = np.repeat(max_bar[:, None], 3, axis=1)
+        self._p_lo_flat = self._p_lo.reshape(-1)
+        self._p_hi_flat = self._p_hi.reshape(-1)
         self._step_tilt = math.radians(lim.max_step_tilt_deg)
         self._step_s = lim.max_step_stiffness_bar
         w = cfg.weights
@@ -285,7 +291,8 @@ class Resolver:
 
     def _kinematics(self, tilts: np.ndarray, frame: int) -> tuple[np.ndarray, pin.SE3,
                                                                    np.ndarray]:
-        q = self.chain.model.tilts_to_q(tilts)
+        q = np.empty(self._model.nq)
+        q[self._q_of_tilt] = tilts.reshape(-1)
         pin.computeJointJacobians(self._model, self._data, q)
         pin.updateFramePlacement(self._model, self._data, frame)
         jac = pin.getFrameJacobian(self._model, self._data, frame,
@@ -407,6 +414,7 @@ class Resolver:
 
         self.qp.reset_warm_start()
         solves0, failures, iterations, stalls, restarts = self.qp.solves, 0, 0, 0, 0
+        shortcuts0 = self.qp.unconstrained_steps
         lm = _Damping(self._damping)
         prev: _Trial | None = None
         best: _Best | None = None
@@ -490,7 +498,8 @@ class Resolver:
         it.stiffness = self._toward_preference(it.tilts, it.stiffness,
                                                np.clip(pref_in_range, s_lo, self._s_hi))
         return self._result(goal, it, pref, pos_err, ori_err, met, iterations,
-                            self.qp.solves - solves0, failures, t_start)
+                            (self.qp.solves - solves0,
+                             self.qp.unconstrained_steps - shortcuts0), failures, t_start)
 
     def _step(self, it: _Iterate, term: ErrorTerm, w: np.ndarray, werr: np.ndarray,
               s_lo: np.ndarray, mu: float) -> tuple[_Iterate, float] | None:
@@ -507,38 +516,30 @@ class Resolver:
         d = max(float(jtj.diagonal().max()), 1e-12)
         hess = jtj.copy()
         hess.flat[::nt + 1] += mu + self._reg * d + self._w_post2
-        g_t = self._w_post2 * it.tilts.reshape(-1) - jw.T @ werr
-        qp.set_cost(hess, self._c_s * d, g_t)
-        # Variable rows: boxes intersected with the step bounds.
-        lo, hi = qp.l, qp.u
         t = it.tilts.reshape(-1)
-        np.maximum(np.minimum(self._tilt_lo_flat - t, self._step_tilt), -self._step_tilt,
-                   out=lo[:nt])
-        np.maximum(np.minimum(self._tilt_hi_flat - t, self._step_tilt), -self._step_tilt,
-                   out=hi[:nt])
-        np.maximum(np.minimum(s_lo - it.stiffness, self._step_s), -self._step_s,
-                   out=lo[nt:3 * n])
-        np.maximum(np.minimum(self._s_hi - it.stiffness, self._step_s), -self._step_s,
-                   out=hi[nt:3 * n])
+        g_t = self._w_post2 * t - jw.T @ werr
+        qp.set_cost(hess, self._c_s * d, g_t)
         qp.set_pressure_rows(ev.dp_dtilt_bar_per_rad, ev.dp_dagr)
-        margin = np.zeros((n, 3))
+        p_now = ev.pressures_bar.reshape(-1)
+        margin = np.zeros(3 * n)
+        viol = np.empty((n, 3))
         cand = None
         for attempt in range(4):
-            np.subtract(self._p_hi - margin, ev.pressures_bar, out=hi[3 * n:].reshape(n, 3))
-            np.minimum((self._p_lo + margin - ev.pressures_bar).reshape(-1), hi[3 * n:],
-                       out=lo[3 * n:])
+            fill_bounds(t, it.stiffness, self._tilt_lo_flat, self._tilt_hi_flat,
+                        self._step_tilt, s_lo, self._s_hi, self._step_s, p_now,
+                        self._p_lo_flat, self._p_hi_flat, margin, qp.l, qp.u)
             sol = qp.solve()
             if not sol.ok:
                 return None
             cand = _Iterate(np.minimum(np.maximum(it.tilts + sol.dq, self._tilt_lo),
                                        self._tilt_hi),
                             np.minimum(np.maximum(it.stiffness + sol.ds, s_lo), self._s_hi))
-            viol = self._pressure_violation(self.ff.pressures(cand.tilts, cand.stiffness))
-            if viol.max() <= 0.0:
+            if band_violation(self.ff.pressures(cand.tilts, cand.stiffness), self._p_lo,
+                              self._p_hi, viol) <= 0.0:
                 break
             if attempt < 3:
                 # The linearisation let these pressures slip out: tighten their rows.
-                margin += np.where(viol > 0.0, viol * 1.5 + 1e-6, 0.0)
+                margin += np.where(viol > 0.0, viol * 1.5 + 1e-6, 0.0).reshape(-1)
             else:
                 cand = self._backtrack(it, cand)
         dq = (cand.tilts - it.tilts).reshape(-1)
@@ -559,7 +560,7 @@ class Resolver:
         return _Iterate(it.tilts.copy(), it.stiffness.copy())
 
     def _result(self, goal: Goal, it: _Iterate, pref: np.ndarray, pos_err: float,
-                ori_err: float | None, met: bool, iterations: int, solves: int,
+                ori_err: float | None, met: bool, iterations: int, solves: tuple[int, int],
                 failures: int, t_start: float) -> ResolverResult:
         q = self.chain.model.tilts_to_q(it.tilts)
         pressures = self.ff.pressures(it.tilts, it.stiffness)
@@ -583,5 +584,6 @@ class Resolver:
                               position_error_m=float(pos_err), orientation_error_rad=ori_err,
                               tip_position_m=pose.translation.copy(),
                               tip_rotation=pose.rotation.copy(), iterations=iterations,
-                              qp_solves=solves, qp_failures=failures,
+                              qp_solves=solves[0], unconstrained_steps=solves[1],
+                              qp_failures=failures,
                               solve_time_s=time.perf_counter() - t_start)

@@ -197,3 +197,87 @@ def minimum_level(sag, grid, max_sag, out):  # pragma: no cover - compiled
                     frac = (sag[m, i - 1] - max_sag) / (sag[m, i - 1] - sag[m, i])
                     out[m] = grid[m, i - 1] + frac * (grid[m, i] - grid[m, i - 1])
                 break
+
+
+@njit(cache=True)
+def fill_bounds(tilts, s, tilt_lo, tilt_hi, step_tilt, s_lo, s_hi, step_s, p, p_lo, p_hi,
+                margin, lower, upper):  # pragma: no cover - compiled
+    """Bounds of the resolver QP's rows (see :mod:`cascade.resolver_problem`).
+
+    Variable rows: each box intersected with the step bound; pressure rows: the band,
+    shrunk by ``margin``, minus the current pressures (never crossing).
+
+    Args:
+        tilts: ``(2N,)`` current tilts [rad].
+        s: ``(N,)`` current ``P_agr`` [bar].
+        tilt_lo: ``(2N,)`` lower tilt limits [rad].
+        tilt_hi: ``(2N,)`` upper tilt limits [rad].
+        step_tilt: Tilt step bound [rad].
+        s_lo: ``(N,)`` lower ``P_agr`` bounds [bar].
+        s_hi: ``(N,)`` upper ``P_agr`` bounds [bar].
+        step_s: ``P_agr`` step bound [bar].
+        p: ``(3N,)`` current pressures [bar].
+        p_lo: ``(3N,)`` lowest pressures [bar].
+        p_hi: ``(3N,)`` highest pressures [bar].
+        margin: ``(3N,)`` tightening of the pressure band [bar].
+        lower: ``(6N,)`` output lower bounds.
+        upper: ``(6N,)`` output upper bounds.
+    """
+    nt = tilts.shape[0]
+    n = s.shape[0]
+    for j in range(nt):
+        lower[j] = min(max(tilt_lo[j] - tilts[j], -step_tilt), step_tilt)
+        upper[j] = min(max(tilt_hi[j] - tilts[j], -step_tilt), step_tilt)
+    for k in range(n):
+        lower[nt + k] = min(max(s_lo[k] - s[k], -step_s), step_s)
+        upper[nt + k] = min(max(s_hi[k] - s[k], -step_s), step_s)
+    for r in range(3 * n):
+        hi = p_hi[r] - margin[r] - p[r]
+        lower[3 * n + r] = min(p_lo[r] + margin[r] - p[r], hi)
+        upper[3 * n + r] = hi
+
+
+@njit(cache=True)
+def tilt_step_feasible(dq, ax, lower, upper, n):  # pragma: no cover - compiled
+    """Whether ``x = (dq, 0)`` satisfies every row of the resolver QP.
+
+    Args:
+        dq: ``(2N,)`` tilt step [rad].
+        ax: ``(3N, 4)`` the constraint matrix values in column order (identity entry, then
+            the three pressure-row entries of the column).
+        lower: ``(6N,)`` lower bounds.
+        upper: ``(6N,)`` upper bounds.
+        n: Module count.
+    """
+    nt = 2 * n
+    for j in range(nt):
+        if dq[j] < lower[j] or dq[j] > upper[j]:
+            return False
+    for k in range(n):
+        if lower[nt + k] > 0.0 or upper[nt + k] < 0.0:
+            return False
+        for b in range(3):
+            dp = ax[2 * k, 1 + b] * dq[2 * k] + ax[2 * k + 1, 1 + b] * dq[2 * k + 1]
+            r = 3 * n + 3 * k + b
+            if dp < lower[r] or dp > upper[r]:
+                return False
+    return True
+
+
+@njit(cache=True)
+def band_violation(p, p_lo, p_hi, out):  # pragma: no cover - compiled
+    """Excursion of every pressure beyond its band into ``out``; returns the largest.
+
+    Args:
+        p: ``(N, 3)`` pressures [bar].
+        p_lo: ``(N, 3)`` lowest pressures [bar].
+        p_hi: ``(N, 3)`` highest pressures [bar].
+        out: ``(N, 3)`` excursions (``<= 0`` inside) [bar].
+    """
+    worst = -math.inf
+    for k in range(p.shape[0]):
+        for b in range(3):
+            v = max(p[k, b] - p_hi[k, b], p_lo[k, b] - p[k, b])
+            out[k, b] = v
+            worst = max(worst, v)
+    return worst

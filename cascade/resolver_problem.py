@@ -27,6 +27,8 @@ import numpy as np
 import osqp
 from scipy import sparse
 
+from cascade.resolver_kernels import tilt_step_feasible
+
 SOLVED = osqp.SolverStatus.OSQP_SOLVED
 SOLVED_INACCURATE = osqp.SolverStatus.OSQP_SOLVED_INACCURATE
 # A step is only a proposal: the resolver clips it into the boxes and checks every pressure
@@ -44,12 +46,17 @@ class QPSettings:
         eps_rel: Relative tolerance.
         max_iter: ADMM iteration cap per solve.
         polishing: Polish the active set after ADMM.
+        unconstrained_first: Before calling OSQP, solve the QP's unconstrained minimiser in
+            closed form (Cholesky of the tilt block; the stiffness steps have no linear term,
+            so theirs is zero) and take it when it satisfies every constraint: it is then the
+            QP's solution. Most iterations of a goal inside the workspace end here.
     """
 
     eps_abs: float = 1e-7
     eps_rel: float = 1e-7
     max_iter: int = 4000
     polishing: bool = False
+    unconstrained_first: bool = True
 
 
 @dataclass(frozen=True)
@@ -112,6 +119,8 @@ class ResolverQP:
                            max_iter=settings.max_iter, polishing=settings.polishing,
                            warm_starting=True, adaptive_rho=True, check_termination=5)
         self.solves = 0
+        self.unconstrained_steps = 0
+        self._hess = np.eye(self.nt)
         ext = getattr(self._solver, "_solver", None)
         self._ext = ext if all(hasattr(ext, a) for a in (
             "update_data_vec", "update_data_mat", "solve", "info", "solution")) else None
@@ -125,6 +134,7 @@ class ResolverQP:
             stiffness_curvature: Diagonal value of the stiffness block.
             tilt_gradient: ``(2N,)`` linear term of the tilt steps.
         """
+        self._hess = tilt_hessian
         self._px[:self._p_nnz_tilt] = tilt_hessian[self._tri_rows, self._tri_cols]
         self._px[self._p_nnz_tilt:] = stiffness_curvature
         self.g[:self.nt] = tilt_gradient
@@ -147,8 +157,29 @@ class ResolverQP:
         """Start the next solve from zero primal and dual iterates."""
         self._solver.warm_start(x=np.zeros(self.nx), y=np.zeros(self.l.size))
 
+    def _unconstrained(self) -> QPSolution | None:
+        """The unconstrained minimiser if it satisfies every constraint, else None."""
+        n = self.module_count
+        try:
+            dq = np.linalg.solve(self._hess, -self.g[:self.nt])
+        except np.linalg.LinAlgError:  # pragma: no cover - H is positive definite
+            return None
+        if not tilt_step_feasible(dq, self._ax, self.l, self.u, n):
+            return None
+        self.unconstrained_steps += 1
+        return QPSolution(True, "unconstrained optimum", dq.reshape(n, 2), np.zeros(n), 0)
+
     def solve(self) -> QPSolution:
-        """Push the values into OSQP (in place) and solve, checking the status."""
+        """Solve with the current values.
+
+        The closed-form unconstrained minimiser when it is feasible (see
+        :attr:`QPSettings.unconstrained_first`), else OSQP updated in place, checking its
+        status.
+        """
+        if self.settings.unconstrained_first:
+            shortcut = self._unconstrained()
+            if shortcut is not None:
+                return shortcut
         ext = self._ext
         if ext is not None:
             # The compiled solver behind ``osqp.OSQP``: the same update and solve without

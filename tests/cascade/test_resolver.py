@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from cascade.goals import AxisGoal, GoalError, PoseGoal, PositionGoal
 from cascade.resolver import STATUSES
 from cascade.resolver_check import check_targets, sample_feasible_targets
-from cascade.resolver_problem import ResolverQP
+from cascade.resolver_problem import QPSettings, ResolverQP
 
 FAST = settings(max_examples=8, deadline=None, derandomize=True)
 MAX_POSITION_MM = 0.1
@@ -95,8 +95,9 @@ def test_goal_jacobians_match_finite_differences(default_chain, kind):
         assert base.jacobian[:, j] == pytest.approx(fd, rel=1e-5, abs=1e-7)
 
 
-def test_qp_solves_a_box_constrained_least_squares_problem():
-    qp = ResolverQP(1)
+@pytest.mark.parametrize("shortcut", [True, False])
+def test_qp_solves_a_box_constrained_least_squares_problem(shortcut):
+    qp = ResolverQP(1, QPSettings(unconstrained_first=shortcut))
     hess = np.array([[2.0, 0.5], [0.5, 1.0]])
     qp.set_cost(hess, 1.0, np.array([-2.0, -1.0]))
     qp.set_pressure_rows(np.zeros((1, 3, 2)), np.zeros((1, 3)))
@@ -108,7 +109,9 @@ def test_qp_solves_a_box_constrained_least_squares_problem():
     bound = qp.solve()
     assert bound.dq[0, 0] == pytest.approx(0.2, abs=1e-5)
     assert bound.dq[0, 1] == pytest.approx((1.0 - 0.5 * 0.2) / 1.0, abs=1e-5)
-    assert qp.solves == 2
+    # The free problem's minimiser is feasible: closed form unless disabled; the bounded one
+    # needs OSQP.
+    assert (qp.unconstrained_steps, qp.solves) == ((1, 1) if shortcut else (0, 2))
 
 
 def test_load_rule_base_modules_need_more_stiffness_under_a_tip_payload(resolver_for):
