@@ -144,7 +144,8 @@ class Chain:
         realtime: Pace the loop to the wall clock (for watching); otherwise as fast as
             the machine runs.
         safety: Safety configuration per module (``None``: from each module's profile).
-        viewer_rate_hz: Viewer updates per simulated second [Hz].
+        viewer_rate_hz: Viewer updates per second of chain time [Hz] (the viewer's own
+            ``frame_rate_hz`` when it has one, so a recording plays back in real time).
         stiffness_ramp_s: Duration of a stiffness change requested by a goal [s].
         tilt_speed_deg_s: Largest module tilt rate the task-space path asks for [deg/s].
         load_compensation: Add the load feed-forward and the sway damping of
@@ -194,6 +195,7 @@ class Chain:
                                                           strict=True)]
         self.viewer = viewer
         self.realtime = realtime
+        viewer_rate_hz = float(getattr(viewer, "frame_rate_hz", viewer_rate_hz))
         self.viewer_every = max(1, int(round(rates.control_rate_hz / viewer_rate_hz)))
         self.stiffness_ramp_s = float(stiffness_ramp_s)
         self.tilt_speed_deg_s = float(tilt_speed_deg_s)

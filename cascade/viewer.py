@@ -99,7 +99,8 @@ class ChainViewer:
         chain: The chain model.
         record: Keep every update as an animation keyframe for :meth:`save_html`.
         trail_length: Tip positions kept in the trail.
-        frame_rate_hz: Frame rate of the recorded animation [Hz].
+        frame_rate_hz: Updates per second of chain time the viewer wants, and the frame
+            rate of the recorded animation [Hz].
         zmq_url: Connect to an already running meshcat server instead of starting one.
 
     Raises:
@@ -107,7 +108,7 @@ class ChainViewer:
     """
 
     def __init__(self, chain: ChainModel, record: bool = False, trail_length: int = 500,
-                 frame_rate_hz: float = 25.0, zmq_url: str | None = None) -> None:
+                 frame_rate_hz: float = 15.0, zmq_url: str | None = None) -> None:
         import meshcat
 
         self.chain = chain

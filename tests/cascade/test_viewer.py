@@ -98,3 +98,14 @@ def test_close_leaves_no_server(chain: ChainModel) -> None:
     v.close()
     assert not _alive(pid)
     v.close()  # idempotent
+
+
+def test_second_viewer_reports_the_port_it_actually_bound(chain: ChainModel,
+                                                          viewer: ChainViewer) -> None:
+    import urllib.request
+
+    with ChainViewer(chain) as second:
+        assert second.url != viewer.url  # the first one holds its port
+        for url in (viewer.url, second.url):
+            with urllib.request.urlopen(url, timeout=10) as page:
+                assert page.status == 200 and b"meshcat" in page.read().lower()
