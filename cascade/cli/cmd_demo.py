@@ -49,7 +49,7 @@ def load_chain_config(path: Path | None):
 def run_demo_command(args: argparse.Namespace) -> int:
     """Run ``cascade demo``."""
     from cascade.chain_runtime import Chain
-    from cascade.demo import outcome_dict, run_demo
+    from cascade.demo import demo_goals, outcome_dict, run_demo
     from cascade.model import build_chain
 
     config = load_chain_config(args.config)
@@ -59,22 +59,27 @@ def run_demo_command(args: argparse.Namespace) -> int:
                              args.json)
     chain = Chain(config, seed=args.seed, log_path=args.log, viewer=viewer,
                   realtime=not args.no_viz)
-    bar = progress_bar(1, "goals", enabled=not args.json)
+    bar = None
     try:
         with chain:
+            goals = demo_goals(chain)
+            bar = progress_bar(len(goals), "goals", enabled=not args.json)
+
             def progress(i: int, total: int, goal) -> None:
-                bar.total = total
                 bar.n = i
                 bar.set_postfix_str(goal.label)
                 bar.refresh()
 
-            result = run_demo(chain, progress=progress)
+            result = run_demo(chain, goals=goals, progress=progress)
+            bar.n = len(goals)
+            bar.refresh()
             bar.close()
             if args.record is not None:
                 viewer.save_html(args.record)
             timing = chain.timing()
     finally:
-        bar.close()
+        if bar is not None:
+            bar.close()
         if viewer is not None:
             viewer.close()
     if args.json:
