@@ -30,9 +30,10 @@ with ``cascade experiment``):
   0.1 s, the twin's measured feed-forward rise), not against the raw reference; the gain
   still follows the raw ``e_t``. Integrating the plant's travel time after each step is
   what makes a feed-forward plus integral overshoot.
-- ``zero_sum``: the common mode of the three increments is removed (and a common mode
-  left by saturation bled out), so the integrators correct the tilt and leave the
-  aggregate pressure at the stiffness request.
+- ``zero_sum``: the common mode of the three increments is removed, so the integrators
+  correct the tilt and leave the aggregate pressure at the stiffness request; a common
+  mode made by saturation is kept (tilt first) until the next stiffness request, which
+  removes it along its transition.
 - ``limit_stiffness``: a request the model cannot hold at the tilt reference is replaced
   by the nearest level it can (:class:`~modules.controllers.base.StiffnessGovernor`).
 
@@ -76,8 +77,7 @@ from modules.geometry import ModuleGeometry
 from modules.profile import ModuleProfile
 
 INTEGRAL_FORMS: tuple[str, ...] = ("incremental", "product")
-#: Time constant of bleeding out a saturation-made common mode of the correction [s].
-COMMON_MODE_BLEED_S = 1.0
+
 
 
 @dataclass(frozen=True)
@@ -90,12 +90,14 @@ class FFvIConfig:
         integral_form: ``"incremental"`` or ``"product"`` (see the module docstring).
         ramp_shape: Shape of smooth stiffness transitions (see
             :mod:`modules.controllers.stiffness`).
-        zero_sum: Remove the common mode of every integral increment, and bleed out (time
-            constant 1 s) a common mode that the back-calculation left during saturation
-            once every bellows is back in range. The three length errors of a 2-DOF module
-            sum to almost zero, so the common mode of the per-bellows integrals is not
-            observable in the tilt: it only drifts, and a drift moves the aggregate
-            pressure away from the stiffness request.
+        zero_sum: Remove the common mode of every integral increment, and drop the common
+            mode of the correction along each stiffness transition. The three length
+            errors of a 2-DOF module sum to almost zero, so the common mode of the
+            per-bellows integrals is not observable in the tilt; what common mode the
+            correction has comes from saturation (the back-calculation raises the
+            aggregate pressure when a bellows sits at a limit, which is how the tilt keeps
+            priority over a stiffness the module cannot carry). A new stiffness request
+            replaces that raised level, so it is removed over the transition.
         limit_stiffness: Use the nearest aggregate pressure the feed-forward model can
             hold at the tilt reference when the request cannot be held there (see
             :class:`~modules.controllers.base.StiffnessGovernor`); the output's
@@ -153,6 +155,8 @@ class FFvIController:
         self._integral_m_s = np.zeros(3)
         self._correction_bar = np.zeros(3)
         self._expected_deg: np.ndarray | None = None
+        self._common_to_drop_bar = 0.0
+        self._dropped_fraction = 1.0
 
     # -- construction of the paper's configurations -------------------------------------------
     @classmethod
@@ -189,6 +193,8 @@ class FFvIController:
         self._integral_m_s[:] = 0.0
         self._correction_bar[:] = 0.0
         self._expected_deg = None
+        self._common_to_drop_bar = 0.0
+        self._dropped_fraction = 1.0
         self._stiffness.reset()
 
     def set_stiffness(self, stiffness_bar: float, ramp_s: float = 0.0) -> None:
@@ -202,6 +208,9 @@ class FFvIController:
             InvalidInputError: If the target or the duration is out of range.
         """
         self._stiffness.request(stiffness_bar, ramp_s, self.config.ramp_shape)
+        if self.config.zero_sum:
+            self._common_to_drop_bar = float(self._correction_bar.mean())
+            self._dropped_fraction = 0.0
 
     # -- control step ----------------------------------------------------------------------
     def update(self, reference_deg: np.ndarray | tuple[float, float],
@@ -224,6 +233,11 @@ class FFvIController:
         dt = check_period(dt_s)
         cfg = self.config
         stiffness = self._stiffness.advance(dt)
+        if self._dropped_fraction < 1.0:
+            # Follow the transition: remove the old level's saturation-made common mode.
+            progress = self._stiffness.progress
+            self._correction_bar -= (progress - self._dropped_fraction) * self._common_to_drop_bar
+            self._dropped_fraction = progress
         if cfg.limit_stiffness:
             stiffness = self.governor(self.feedforward, ref, stiffness)
         ff = self.feedforward(ref, stiffness)
@@ -258,11 +272,6 @@ class FFvIController:
                 self._correction_bar += gain * step
             else:
                 self._correction_bar = gain * self._integral_m_s
-            if cfg.zero_sum and not (np.any(previous >= p_max) or np.any(previous <= 0.0)):
-                # A common mode left by the back-calculation during saturation is not a
-                # tilt correction: bleed it out once the bellows are back in range.
-                common = self._correction_bar.mean()
-                self._correction_bar -= (1.0 - math.exp(-dt / COMMON_MODE_BLEED_S)) * common
         raw = ff + self._correction_bar
         pressures = np.clip(raw, 0.0, p_max)
         saturated = raw != pressures

@@ -103,6 +103,14 @@ class StiffnessSetpoint:
         return self._ramp.target_bar
 
     @property
+    def progress(self) -> float:
+        """Fraction of the current transition done, 0..1 (1 when holding)."""
+        span = self._ramp.target_bar - self._ramp.start_bar
+        if span == 0.0 or not self.ramping:
+            return 1.0
+        return (self._value - self._ramp.start_bar) / span
+
+    @property
     def ramping(self) -> bool:
         """Whether a transition is still in progress."""
         return self._value != self._ramp.target_bar

@@ -189,11 +189,19 @@ def test_invalid_config_rejected(config):
         FFvIConfig(**config)
 
 
-def test_common_mode_from_saturation_bleeds_out(make):
+def test_saturation_common_mode_is_kept_until_a_stiffness_request(make):
     ctrl = make()
     saturate(ctrl, 2.0)
     ref = (2.0, -1.0)
-    for _ in range(800):
+    for _ in range(300):
         out = ctrl.update(ref, ref, DT)
+    raised = out.pressures_bar.sum() - out.feedforward_bar.sum()
+    assert abs(raised) > 0.05  # tilt first: what saturation raised stays
+    ctrl.set_stiffness(9.0, ramp_s=1.0)
+    sums = []
+    for _ in range(150):
+        out = ctrl.update(ref, ref, DT)
+        sums.append(out.pressures_bar.sum() - out.feedforward_bar.sum())
     assert not out.saturated.any()
-    assert out.pressures_bar.sum() == pytest.approx(out.feedforward_bar.sum(), abs=0.02)
+    assert sums[-1] == pytest.approx(0.0, abs=1e-6)
+    assert np.max(np.abs(np.diff(sums))) < abs(raised) / 20  # removed along the ramp
