@@ -48,6 +48,7 @@ from cascade.load_compensation import (
 )
 from cascade.model import build_chain
 from cascade.run_log import RunLogWriter
+from modules.adapters.base import ModuleAdapter
 from modules.adapters.safety import SafetyConfig, SafetyLayer
 from modules.adapters.sim import SimulatedChain
 from modules.controllers.ffvi import FFvIConfig, FFvIController
@@ -151,6 +152,9 @@ class Chain:
         load_compensation: Add the load feed-forward and the sway damping of
             :mod:`cascade.load_compensation`.
         sway_damping_ratio: Damping ratio the sway damping aims at per module.
+        adapters: One hardware adapter per module, base to tip (e.g. an OPC UA client);
+            ``None`` builds the ``sim`` adapters of the config on one shared chain twin.
+            With hardware adapters the loop runs on the wall clock.
     """
 
     def __init__(self, config: ChainConfig, *, seed: int | None = 0,
@@ -158,7 +162,8 @@ class Chain:
                  realtime: bool = False, safety: Sequence[SafetyConfig] | None = None,
                  viewer_rate_hz: float = 25.0, stiffness_ramp_s: float = 1.5,
                  tilt_speed_deg_s: float = 15.0, load_compensation: bool = True,
-                 sway_damping_ratio: float = 1.5) -> None:
+                 sway_damping_ratio: float = 1.5,
+                 adapters: Sequence[ModuleAdapter] | None = None) -> None:
         from cascade.resolver import Resolver
 
         self.config = config
@@ -184,15 +189,22 @@ class Chain:
         rates = config.rates
         self.control_period_s = 1.0 / rates.control_rate_hz
         self.task_every = max(1, int(round(rates.control_rate_hz / rates.task_rate_hz)))
-        unknown = {m.adapter for m in config.modules} - {"sim"}
-        if unknown:
-            raise ChainRuntimeError(f"unknown adapter(s) {sorted(unknown)}; available: sim")
-        self.sim = SimulatedChain(self.built.model, physics_dt_s=1.0 / rates.physics_rate_hz,
-                                  seed=seed)
+        if adapters is None:
+            unknown = {m.adapter for m in config.modules} - {"sim"}
+            if unknown:
+                raise ChainRuntimeError(f"unknown adapter(s) {sorted(unknown)}; available: "
+                                        "sim (or pass adapters=)")
+            self.sim: SimulatedChain | None = SimulatedChain(
+                self.built.model, physics_dt_s=1.0 / rates.physics_rate_hz, seed=seed)
+            adapters = self.sim.adapters()
+        else:
+            if len(adapters) != n:
+                raise ChainRuntimeError(f"{len(adapters)} adapters given for {n} modules")
+            self.sim = None
+            realtime = True  # hardware runs on the wall clock
         safety = safety if safety is not None else [SafetyConfig.for_profile(p)
                                                     for p in self.built.profiles]
-        self.modules = [SafetyLayer(a, s) for a, s in zip(self.sim.adapters(), safety,
-                                                          strict=True)]
+        self.modules = [SafetyLayer(a, s) for a, s in zip(adapters, safety, strict=True)]
         self.viewer = viewer
         self.realtime = realtime
         viewer_rate_hz = float(getattr(viewer, "frame_rate_hz", viewer_rate_hz))
@@ -266,7 +278,7 @@ class Chain:
                                          else tilts_rad)
 
     def true_tilts_rad(self) -> np.ndarray:
-        """The twin's tilts ``(N, 2)`` [rad] (the measured ones for hardware adapters)."""
+        """The twin's tilts ``(N, 2)`` [rad] (the measured ones with hardware adapters)."""
         return self.sim.dynamics.tilts_rad.copy() if self.sim is not None else \
             self.measured_tilts_rad.copy()
 
@@ -394,9 +406,12 @@ class Chain:
                 self.log.sample(self.time_s, self.reference_tilts_rad, self.measured_tilts_rad,
                                 self.command_bar, self.readback_bar,
                                 [c.stiffness_bar for c in self.controllers])
-            self.sim.advance(self.control_period_s)
+            if self.sim is not None:
+                self.sim.advance(self.control_period_s)
+                p = self.sim.dynamics.pressure_bar
+            else:
+                p = self.readback_bar
             self.time_s += self.control_period_s
-            p = self.sim.dynamics.pressure_bar
             self._pressure_seen = [min(self._pressure_seen[0], float(p.min())),
                                    max(self._pressure_seen[1], float(p.max()))]
             if self.viewer is not None and self._cycle % self.viewer_every == 0:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -9,8 +11,9 @@ from cascade.chain_runtime import Chain, ChainRuntimeError
 from cascade.config import ChainConfig
 from cascade.goals import PoseGoal, PositionGoal
 from cascade.run_log import read_run_log
+from modules.adapters.base import ModuleAdapter, ModuleReading
 from modules.adapters.safety import FaultCode
-from modules.adapters.sim import SimFaultInjection
+from modules.adapters.sim import SimFaultInjection, SimulatedChain
 
 PATTERN = ((4.0, -3.0), (-2.0, 3.5), (3.0, 2.0))
 
@@ -106,3 +109,58 @@ def test_injected_link_loss_faults_only_that_module() -> None:
     assert chain.modules[0].fault is None and chain.modules[2].fault is None
     assert any(f.startswith("m2: watchdog") for f in outcome.faults)
     assert outcome.status == "missed"
+
+
+class WallClockTwin(ModuleAdapter):
+    """A hardware stand-in: a twin that lives on the wall clock, not on the loop's steps."""
+
+    def __init__(self, sim: SimulatedChain) -> None:
+        super().__init__("hw1")
+        self.sim = sim
+        self.inner = sim.adapters()[0]
+        self.t0 = time.monotonic()
+
+    def now_s(self) -> float:
+        return time.monotonic() - self.t0
+
+    @property
+    def pressure_limit_bar(self) -> float:
+        return self.inner.pressure_limit_bar
+
+    def on_configure(self) -> None:
+        self.inner.configure()
+
+    def on_activate(self) -> None:
+        self.inner.activate()
+
+    def on_error(self, reason: str) -> None:
+        self.inner.error(reason)
+
+    def on_read(self) -> ModuleReading:
+        lag = self.now_s() - self.sim.time_s
+        if lag > 0:
+            self.sim.advance(lag)  # the physics ran while the loop waited
+        return self.inner.read()
+
+    def on_write(self, pressures_bar: np.ndarray) -> None:
+        self.inner.write(pressures_bar)
+
+
+def test_a_hardware_adapter_drops_in() -> None:
+    config = ChainConfig(name="hw", module_count=1)
+    sim = SimulatedChain(Chain(config).built.model, seed=4)
+    hardware = WallClockTwin(sim)
+    with Chain(config, adapters=[hardware]) as chain:
+        assert chain.sim is None and chain.realtime
+        t0 = time.monotonic()
+        chain.run(0.6)
+        elapsed = time.monotonic() - t0
+        goal = PoseGoal.from_se3(chain.built.model.tip_pose(np.radians([[3.0, -2.0]])))
+        outcome = chain.move_to(goal, timeout_s=6.0)
+    assert elapsed >= 0.55  # paced to the wall clock
+    assert outcome.faults == () and outcome.position_err_mm < 2.0
+
+
+def test_adapter_count_must_match() -> None:
+    with pytest.raises(ChainRuntimeError, match="2 adapters"):
+        Chain(ChainConfig(name="hw", module_count=1), adapters=[object(), object()])
