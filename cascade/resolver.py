@@ -58,6 +58,9 @@ Status = Literal["reached", "clamped", "unreachable"]
 STATUSES: tuple[str, ...] = ("reached", "clamped", "unreachable")
 
 _STIFFNESS_TOL_BAR = 1e-3
+# The load minimum is re-evaluated (and ratchets) at every iterate, so P_agr trails it by
+# one step; the final settle closes the gap where the bellows band allows.
+_LOAD_TOL_BAR = 1e-3
 
 
 @dataclass(frozen=True)
@@ -188,16 +191,19 @@ class _Damping:
     def __init__(self, tau: float) -> None:
         self.tau = tau
         self.mu: float | None = None
+        self.floor = 0.0
         self.nu = 2.0
 
     def start(self, weighted_jacobian: np.ndarray) -> None:
         diag = np.einsum("ij,ij->j", weighted_jacobian, weighted_jacobian)
-        self.mu = self.tau * float(diag.max(initial=0.0))
+        scale = float(diag.max(initial=0.0))
+        self.mu = self.tau * scale
+        self.floor = 1e-12 * scale
 
     def accept(self, gain: float) -> None:
         if self.mu is not None:
             gain = min(max(gain, 0.0), 1.0)
-            self.mu *= max(0.1, 1.0 - (2.0 * gain - 1.0) ** 3)
+            self.mu = max(self.mu * max(0.1, 1.0 - (2.0 * gain - 1.0) ** 3), self.floor)
         self.nu = 2.0
 
     def reject(self) -> None:
@@ -451,7 +457,7 @@ class Resolver:
             s_floor = s_lo
             pos_err, ori_err = term.position_error_m, term.orientation_error_rad
             met = pos_err <= self._tol_pos and (ori_err is None or ori_err <= self._tol_ori)
-            load_ok = bool(np.all(it.stiffness >= s_lo - 1e-9))
+            load_ok = bool(np.all(it.stiffness >= s_lo - _LOAD_TOL_BAR))
             stuck = (load_ok and stalls >= 4) or lm.exhausted
             if (load_ok and met) or iterations >= max_iter or stuck:
                 closest = pos_err if best is None else min(pos_err, best.pos_err)

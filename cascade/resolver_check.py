@@ -36,10 +36,17 @@ class TargetCheck:
     load_bar: float
     pressure_bar: float
 
-    def ok(self, tol: float = 1e-9) -> bool:
-        """All limits hold (within ``tol``) and nothing is NaN."""
-        return self.finite and max(self.tilt_rad, self.p_agr_bar, self.load_bar,
-                                   self.pressure_bar) <= tol
+    def ok(self, tol: float = 1e-9, load_tol_bar: float = 1e-3) -> bool:
+        """All limits hold and nothing is NaN.
+
+        Args:
+            tol: Tolerance of the tilt ranges, ``P_agr`` ranges and bellows band.
+            load_tol_bar: Tolerance of the load minimum [bar]: the resolver re-evaluates it
+                at every iterate, so ``P_agr`` may trail it by this much where the bellows
+                band stops the final settle.
+        """
+        return self.finite and max(self.tilt_rad, self.p_agr_bar, self.pressure_bar) <= tol \
+            and self.load_bar <= load_tol_bar
 
 
 def check_targets(resolver: Resolver, tilts_rad: np.ndarray,

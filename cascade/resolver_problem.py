@@ -47,16 +47,23 @@ class QPSettings:
         max_iter: ADMM iteration cap per solve.
         polishing: Polish the active set after ADMM.
         unconstrained_first: Before calling OSQP, solve the QP's unconstrained minimiser in
-            closed form (Cholesky of the tilt block; the stiffness steps have no linear term,
-            so theirs is zero) and take it when it satisfies every constraint: it is then the
-            QP's solution. Most iterations of a goal inside the workspace end here.
+            closed form (the stiffness steps have no linear term, so theirs is zero) and take
+            it when it satisfies every constraint: it is then the QP's solution. Most
+            iterations of a goal inside the workspace end here.
+        refine_active_set: After OSQP, solve the equality-constrained QP of the active set
+            its duals identify (a KKT system) and take that solution when it satisfies every
+            row with duals of the right sign: OSQP's own polishing, done here because the
+            compiled one prints to standard output. Lets the ADMM tolerances stay loose.
+        fallback_eps: Tolerances of the second OSQP pass when no active set checks out.
     """
 
-    eps_abs: float = 1e-7
-    eps_rel: float = 1e-7
+    eps_abs: float = 1e-4
+    eps_rel: float = 1e-4
     max_iter: int = 4000
     polishing: bool = False
     unconstrained_first: bool = True
+    refine_active_set: bool = True
+    fallback_eps: float = 1e-7
 
 
 @dataclass(frozen=True)
@@ -117,9 +124,12 @@ class ResolverQP:
         self._solver.setup(P, self.g, A, self.l, self.u, verbose=False,
                            eps_abs=settings.eps_abs, eps_rel=settings.eps_rel,
                            max_iter=settings.max_iter, polishing=settings.polishing,
-                           warm_starting=True, adaptive_rho=True, check_termination=5)
+                           warm_starting=True, adaptive_rho=True, check_termination=5,
+                           rho=0.1)
+        self._rho0 = 0.1
         self.solves = 0
         self.unconstrained_steps = 0
+        self.refined = 0
         self._hess = np.eye(self.nt)
         ext = getattr(self._solver, "_solver", None)
         self._ext = ext if all(hasattr(ext, a) for a in (
@@ -154,8 +164,17 @@ class ResolverQP:
         self._ax[self.nt:, 1:] = dp_ds
 
     def reset_warm_start(self) -> None:
-        """Start the next solve from zero primal and dual iterates."""
+        """Start the next solve from zero primal and dual iterates and the initial ``rho``.
+
+        ``rho`` adapts during solves; carried over to an unrelated goal it can make ADMM
+        stop at a poor iterate, so every goal starts from the same state (and a goal's
+        result does not depend on the goals before it).
+        """
         self._solver.warm_start(x=np.zeros(self.nx), y=np.zeros(self.l.size))
+        if self._ext is not None:
+            self._ext.update_rho(self._rho0)
+        else:  # pragma: no cover - other osqp builds
+            self._solver.update_settings(rho=self._rho0)
 
     def _unconstrained(self) -> QPSolution | None:
         """The unconstrained minimiser if it satisfies every constraint, else None."""
@@ -180,6 +199,33 @@ class ResolverQP:
             shortcut = self._unconstrained()
             if shortcut is not None:
                 return shortcut
+        n = self.module_count
+        status_val, status, x, y, admm = self._osqp()
+        ok = status_val in _USABLE and x is not None and bool(np.all(np.isfinite(x)))
+        if ok and self.settings.refine_active_set:
+            refined = self._refine(y)
+            if refined is None:
+                # No clean active set at the loose tolerance: finish the ADMM (warm-started
+                # from where it stopped) at the tight one.
+                self._set_eps(self.settings.fallback_eps)
+                status_val, status, x, y, more = self._osqp()
+                self._set_eps(self.settings.eps_abs, self.settings.eps_rel)
+                admm += more
+                ok = status_val in _USABLE and x is not None and bool(np.all(np.isfinite(x)))
+            else:
+                x, status = refined, f"{status}, active set refined"
+                self.refined += 1
+        if not ok:
+            return QPSolution(False, str(status), np.zeros((n, 2)), np.zeros(n), int(admm))
+        return QPSolution(True, str(status), x[:self.nt].reshape(n, 2).copy(),
+                          x[self.nt:].copy(), int(admm))
+
+    def _set_eps(self, eps_abs: float, eps_rel: float | None = None) -> None:
+        self._solver.update_settings(eps_abs=eps_abs,
+                                     eps_rel=eps_abs if eps_rel is None else eps_rel)
+
+    def _osqp(self) -> tuple:
+        """One OSQP solve with the current values: (status value, text, x, y, iterations)."""
         ext = self._ext
         if ext is not None:
             # The compiled solver behind ``osqp.OSQP``: the same update and solve without
@@ -188,18 +234,55 @@ class ResolverQP:
             ext.update_data_vec(q=self.g, l=self.l, u=self.u)
             ext.update_data_mat(P_x=self._px, P_i=None, A_x=self._ax_flat, A_i=None)
             ext.solve()
-            info, x = ext.info, ext.solution.x
-            status_val, status, admm = info.status_val, info.status, info.iter
+            info = ext.info
+            out = (info.status_val, info.status, ext.solution.x, ext.solution.y, info.iter)
         else:  # pragma: no cover - other osqp builds
             self._solver.update(q=self.g, l=self.l, u=self.u, Px=self._px, Ax=self._ax_flat)
             result = self._solver.solve(raise_error=False)
-            status_val, status, admm = (result.info.status_val, result.info.status,
-                                        result.info.iter)
-            x = result.x
+            out = (result.info.status_val, result.info.status, result.x, result.y,
+                   result.info.iter)
         self.solves += 1
+        return out
+
+    def dense_constraints(self) -> np.ndarray:
+        """The constraint matrix ``A`` ``(6N, 3N)`` as a dense array (current values)."""
         n = self.module_count
-        ok = status_val in _USABLE and x is not None and bool(np.all(np.isfinite(x)))
-        if not ok:
-            return QPSolution(False, str(status), np.zeros((n, 2)), np.zeros(n), int(admm))
-        return QPSolution(True, str(status), x[:self.nt].reshape(n, 2).copy(),
-                          x[self.nt:].copy(), int(admm))
+        a = np.zeros((2 * self.nx, self.nx))
+        cols = np.arange(self.nx)
+        a[cols, cols] = 1.0
+        module_of = np.r_[np.repeat(np.arange(n), 2), np.arange(n)]
+        for b in range(3):
+            a[self.nx + 3 * module_of + b, cols] = self._ax[:, 1 + b]
+        return a
+
+    def _refine(self, y: np.ndarray) -> np.ndarray | None:
+        """Exact solution on the active set OSQP's duals show, if it checks out."""
+        if y is None or not np.all(np.isfinite(y)):
+            return None
+        scale = max(float(np.max(np.abs(y))), 1e-300)
+        lower = y < -1e-6 * scale
+        upper = y > 1e-6 * scale
+        active = np.flatnonzero(lower | upper)
+        if active.size > self.nx:
+            return None
+        a = self.dense_constraints()
+        p = np.zeros((self.nx, self.nx))
+        p[:self.nt, :self.nt] = self._hess
+        p[np.arange(self.nt, self.nx), np.arange(self.nt, self.nx)] = self._px[self._p_nnz_tilt:]
+        m = active.size
+        kkt = np.zeros((self.nx + m, self.nx + m))
+        kkt[:self.nx, :self.nx] = p
+        kkt[:self.nx, self.nx:] = a[active].T
+        kkt[self.nx:, :self.nx] = a[active]
+        rhs = np.r_[-self.g, np.where(lower[active], self.l[active], self.u[active])]
+        try:
+            sol = np.linalg.solve(kkt, rhs)
+        except np.linalg.LinAlgError:
+            return None
+        x, nu = sol[:self.nx], sol[self.nx:]
+        ax = a @ x
+        tol = 1e-9 * (1.0 + np.abs(ax))
+        if np.any(ax < self.l - tol) or np.any(ax > self.u + tol):
+            return None
+        signs_ok = np.all(nu[lower[active]] <= 1e-12) and np.all(nu[upper[active]] >= -1e-12)
+        return x if signs_ok and np.all(np.isfinite(x)) else None
