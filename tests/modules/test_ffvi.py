@@ -205,3 +205,20 @@ def test_saturation_common_mode_is_kept_until_a_stiffness_request(make):
     assert not out.saturated.any()
     assert sums[-1] == pytest.approx(0.0, abs=1e-6)
     assert np.max(np.abs(np.diff(sums))) < abs(raised) / 20  # removed along the ramp
+
+
+@pytest.mark.parametrize("shape", ["minimum_jerk", "cosine", "linear"])
+def test_ramp_shapes(shape):
+    from modules.controllers.stiffness import StiffnessRamp, ramp_fraction
+
+    tau = np.linspace(0.0, 1.0, 201)
+    s = np.array([ramp_fraction(t, shape) for t in tau])
+    assert s[0] == 0.0 and s[-1] == pytest.approx(1.0) and s[100] == pytest.approx(0.5)
+    assert np.all(np.diff(s) >= 0.0)
+    if shape != "linear":  # smooth shapes start and end at rest
+        assert s[1] < 0.01 * tau[1] * 10 and 1.0 - s[-2] < 0.01 * tau[1] * 10
+    ramp = StiffnessRamp(6.0, 9.0, 2.0, shape)
+    assert ramp.value_bar(0.0) == 6.0 and ramp.value_bar(1.0) == pytest.approx(7.5)
+    assert ramp.value_bar(5.0) == 9.0
+    with pytest.raises(InvalidInputError):
+        StiffnessRamp(6.0, 9.0, -1.0, shape)
