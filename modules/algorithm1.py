@@ -37,9 +37,12 @@ class Algorithm1Params:
     """Parameters of Algorithm 1 (paper names in brackets).
 
     The paper does not print its values. The defaults were chosen on the twin's 0.2 bar
-    sweep (band errors at P_agr 9 and 12, see the calibration report): a plane tolerance of
-    a few grid spacings of the cloud averages sensor noise, an aggregate tolerance of about
-    one pressure step keeps the region at the requested stiffness.
+    sweep and the lab's 0.3 bar files (band errors at P_agr 6, 9 and 12, see the calibration
+    report): a plane tolerance of 1.5 deg averages sensor noise; an aggregate tolerance of
+    0.35 bar keeps the region within about one pressure step of the requested stiffness and
+    is deliberately not a multiple of the usual steps: with 0.3 bar the lab's float32
+    pressures (0.30000001) put the ``P_agr + 0.3`` points just outside and the ``- 0.3``
+    points just inside, which biased data3's model by +0.045 bar (0.001 bar with 0.35).
 
     Attributes:
         an_t_deg: Initial plane tolerance around the reference (``anT``) [deg].
@@ -52,7 +55,7 @@ class Algorithm1Params:
     """
 
     an_t_deg: float = 1.5
-    aggr_t_bar: float = 0.3
+    aggr_t_bar: float = 0.35
     increment_angle_deg: float = 0.1
     increment_pressure_bar: float = 0.05
     acceptable_tol_deg: float = 0.05

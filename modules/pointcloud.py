@@ -231,7 +231,7 @@ def _read_xlsx(path: Path, sheet: str | int) -> list[list[object]]:
         workbook.close()
 
 
-def _validate_rows(file: str, raw: Iterable[tuple[int, Sequence[object]]],
+def _validate_rows(raw: Iterable[tuple[int, Sequence[object]]],
                    columns: Sequence[str]) -> tuple[np.ndarray, np.ndarray, list[InvalidRow]]:
     """Parse data rows; returns the values ``(M, 5)`` in :data:`COLUMN_NAMES` order."""
     positions = [columns.index(n) for n in COLUMN_NAMES]
@@ -324,7 +324,7 @@ def load_point_cloud(path: str | Path, columns: str | Sequence[str] = DEFAULT_CO
                                      f"maps it to '{names[pos]}'", row=first_row,
                                      column=f"{pos + 1}")
         numbered = numbered[1:]
-    values, rows, problems = _validate_rows(file, numbered, names)
+    values, rows, problems = _validate_rows(numbered, names)
     if problems and not drop_invalid:
         listed = "; ".join(str(q) for q in problems[:_MAX_LISTED])
         more = f" (and {len(problems) - _MAX_LISTED} more)" if len(problems) > _MAX_LISTED else ""
