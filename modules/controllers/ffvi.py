@@ -233,10 +233,11 @@ class FFvIController:
         dt = check_period(dt_s)
         cfg = self.config
         stiffness = self._stiffness.advance(dt)
+        drop_bar = 0.0
         if self._dropped_fraction < 1.0:
             # Follow the transition: remove the old level's saturation-made common mode.
             progress = self._stiffness.progress
-            self._correction_bar -= (progress - self._dropped_fraction) * self._common_to_drop_bar
+            drop_bar = (progress - self._dropped_fraction) * self._common_to_drop_bar
             self._dropped_fraction = progress
         if cfg.limit_stiffness:
             stiffness = self.governor(self.feedforward, ref, stiffness)
@@ -257,6 +258,11 @@ class FFvIController:
         gain = float(cfg.gain_schedule(e_t)) if cfg.integral_enabled else 0.0
         p_max = self.pressure_max_bar
 
+        if drop_bar != 0.0:
+            if cfg.integral_form == "incremental":
+                self._correction_bar -= drop_bar
+            elif gain > 0:
+                self._integral_m_s -= drop_bar / gain
         if cfg.integral_enabled:
             step = e_integrated * dt
             if cfg.zero_sum:

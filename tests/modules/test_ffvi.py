@@ -189,8 +189,9 @@ def test_invalid_config_rejected(config):
         FFvIConfig(**config)
 
 
-def test_saturation_common_mode_is_kept_until_a_stiffness_request(make):
-    ctrl = make()
+@pytest.mark.parametrize("form", ["incremental", "product"])
+def test_saturation_common_mode_is_kept_until_a_stiffness_request(make, form):
+    ctrl = make(integral_form=form)
     saturate(ctrl, 2.0)
     ref = (2.0, -1.0)
     for _ in range(300):
