@@ -12,7 +12,8 @@ configuration by
   steps (``dt = 1``) until the same tolerance as ours is met,
 
 in the same process, interleaved goal by goal so machine noise hits both alike. Figures:
-median and p95 time per goal [ms], worst position error [mm] and the converged fraction.
+median and p95 wall time per goal [ms], median CPU time of the process per goal [ms] (less
+sensitive to other load on the machine), worst position error [mm], converged fraction.
 
 Run: ``cascade bench [--json]`` or ``python benchmarks/bench_resolver.py``. Needs
 ``pin-pink`` (``pip install pin-pink``) for the peer.
@@ -45,7 +46,12 @@ class PeerUnavailableError(CascadeError):
 
 @dataclass(frozen=True)
 class ResolverBenchRow:
-    """Figures of one chain size (times per goal, from zero tilt, to convergence)."""
+    """Figures of one chain size (times per goal, from zero tilt, to convergence).
+
+    ``solve_ms_*`` are wall times, ``cpu_ms_median`` the process CPU time; ``pink_*`` the
+    same for pin-pink; ``converged`` the fraction within the tolerance; errors are worst
+    cases over the goals.
+    """
 
     modules: int
     goals: int
@@ -62,6 +68,8 @@ class ResolverBenchRow:
     pink_converged: float
     pink_iterations_median: float
     speedup_median: float
+    cpu_ms_median: float
+    pink_cpu_ms_median: float
 
 
 class PinkIK:
@@ -153,16 +161,17 @@ def bench_size(n: int, goals: int = 40, seed: int = 0, warmup: int = 3) -> Resol
     targets = _goals(resolver, goals + warmup, seed)
     ours, theirs = [], []
     for i, target in enumerate(targets):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = resolver.solve(PoseGoal.from_se3(target))
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.process_time()
         pink_res = pink.solve(target)
-        t2 = time.perf_counter()
+        t2, c2 = time.perf_counter(), time.process_time()
         if i >= warmup:
             ours.append((t1 - t0, res.position_error_m, res.orientation_error_rad or 0.0,
-                         res.status != "unreachable", res.iterations))
+                         res.status != "unreachable", res.iterations, c1 - c0))
             theirs.append((t2 - t1, pink_res[0], pink_res[1],
-                           pink_res[0] <= tol_p and pink_res[1] <= tol_o, pink_res[2]))
+                           pink_res[0] <= tol_p and pink_res[1] <= tol_o, pink_res[2],
+                           c2 - c1))
     a, b = np.array(ours, dtype=float), np.array(theirs, dtype=float)
     ms_a, ms_b = a[:, 0] * 1e3, b[:, 0] * 1e3
     return ResolverBenchRow(
@@ -176,7 +185,9 @@ def bench_size(n: int, goals: int = 40, seed: int = 0, warmup: int = 3) -> Resol
         pink_position_err_mm=float(b[:, 1].max() * 1e3),
         pink_orientation_err_deg=float(np.degrees(b[:, 2].max())),
         pink_converged=float(b[:, 3].mean()), pink_iterations_median=float(np.median(b[:, 4])),
-        speedup_median=float(np.median(ms_b) / np.median(ms_a)))
+        speedup_median=float(np.median(ms_b) / np.median(ms_a)),
+        cpu_ms_median=float(np.median(a[:, 5]) * 1e3),
+        pink_cpu_ms_median=float(np.median(b[:, 5]) * 1e3))
 
 
 def run(sizes: Sequence[int] = (3, 10, 20), goals: int = 40, seed: int = 0,

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 from modules.kernels import COL
@@ -281,3 +282,98 @@ def band_violation(p, p_lo, p_hi, out):  # pragma: no cover - compiled
             out[k, b] = v
             worst = max(worst, v)
     return worst
+
+
+@njit(cache=True)
+def row_values(x, ax, n, out):  # pragma: no cover - compiled
+    """``A x`` of the resolver QP for a full step ``x = (dq, ds)``.
+
+    Args:
+        x: ``(3N,)`` step.
+        ax: ``(3N, 4)`` constraint values in column order (see :func:`tilt_step_feasible`).
+        n: Module count.
+        out: ``(6N,)`` row values.
+    """
+    nt = 2 * n
+    for j in range(3 * n):
+        out[j] = x[j]
+    for k in range(n):
+        for b in range(3):
+            out[3 * n + 3 * k + b] = (ax[2 * k, 1 + b] * x[2 * k]
+                                      + ax[2 * k + 1, 1 + b] * x[2 * k + 1]
+                                      + ax[nt + k, 1 + b] * x[nt + k])
+
+
+@njit(cache=True)
+def refine_active_set(p_dense, g, ax, lower, upper, y, n, x_out):  # pragma: no cover
+    """Exact minimiser of the resolver QP on the active set its duals ``y`` show.
+
+    Rows with ``|y_i| > 1e-6 max|y|`` are held at their bound (lower for ``y < 0``, upper for
+    ``y > 0``, OSQP's sign convention); the equality-constrained QP is solved through its
+    KKT system. The result is the QP's solution if it satisfies every row and the
+    multipliers have the right signs (then it meets the KKT conditions of the convex QP).
+
+    Args:
+        p_dense: ``(3N, 3N)`` cost matrix.
+        g: ``(3N,)`` linear cost.
+        ax: ``(3N, 4)`` constraint values in column order.
+        lower: ``(6N,)`` lower bounds.
+        upper: ``(6N,)`` upper bounds.
+        y: ``(6N,)`` OSQP duals.
+        n: Module count.
+        x_out: ``(3N,)`` the refined solution (valid when True is returned).
+
+    Returns:
+        Whether the refined solution checks out.
+    """
+    nx, nt, m_rows = 3 * n, 2 * n, 6 * n
+    scale = 0.0
+    for i in range(m_rows):
+        if not math.isfinite(y[i]):
+            return False
+        scale = max(scale, abs(y[i]))
+    thr = 1e-6 * max(scale, 1e-300)
+    active = np.empty(m_rows, dtype=np.int64)
+    side = np.empty(m_rows, dtype=np.int64)
+    m = 0
+    for i in range(m_rows):
+        if y[i] < -thr or y[i] > thr:
+            active[m] = i
+            side[m] = -1 if y[i] < 0.0 else 1
+            m += 1
+    if m > nx:
+        return False
+    size = nx + m
+    kkt = np.zeros((size, size))
+    rhs = np.zeros(size)
+    for i in range(nx):
+        for j in range(nx):
+            kkt[i, j] = p_dense[i, j]
+        rhs[i] = -g[i]
+    for a in range(m):
+        r = active[a]
+        row = nx + a
+        if r < nx:
+            kkt[row, r] = 1.0
+            kkt[r, row] = 1.0
+        else:
+            k = (r - nx) // 3
+            b = (r - nx) % 3
+            for col in (2 * k, 2 * k + 1, nt + k):
+                kkt[row, col] = ax[col, 1 + b]
+                kkt[col, row] = ax[col, 1 + b]
+        rhs[row] = lower[r] if side[a] < 0 else upper[r]
+    sol = np.linalg.solve(kkt, rhs)
+    for a in range(m):
+        nu = sol[nx + a]
+        if (side[a] < 0 and nu > 1e-12) or (side[a] > 0 and nu < -1e-12):
+            return False
+    rows = np.empty(m_rows)
+    row_values(sol[:nx], ax, n, rows)
+    for i in range(m_rows):
+        tol = 1e-9 * (1.0 + abs(rows[i]))
+        if rows[i] < lower[i] - tol or rows[i] > upper[i] + tol or not math.isfinite(rows[i]):
+            return False
+    for i in range(nx):
+        x_out[i] = sol[i]
+    return True

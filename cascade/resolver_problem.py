@@ -27,7 +27,7 @@ import numpy as np
 import osqp
 from scipy import sparse
 
-from cascade.resolver_kernels import tilt_step_feasible
+from cascade.resolver_kernels import refine_active_set, tilt_step_feasible
 
 SOLVED = osqp.SolverStatus.OSQP_SOLVED
 SOLVED_INACCURATE = osqp.SolverStatus.OSQP_SOLVED_INACCURATE
@@ -131,6 +131,8 @@ class ResolverQP:
         self.unconstrained_steps = 0
         self.refined = 0
         self._hess = np.eye(self.nt)
+        self._p_dense = np.eye(self.nx)
+        self._s_diag = np.arange(self.nt, self.nx)
         ext = getattr(self._solver, "_solver", None)
         self._ext = ext if all(hasattr(ext, a) for a in (
             "update_data_vec", "update_data_mat", "solve", "info", "solution")) else None
@@ -146,6 +148,8 @@ class ResolverQP:
         """
         self._hess = tilt_hessian
         self._px[:self._p_nnz_tilt] = tilt_hessian[self._tri_rows, self._tri_cols]
+        self._p_dense[:self.nt, :self.nt] = tilt_hessian
+        self._p_dense[self._s_diag, self._s_diag] = stiffness_curvature
         self._px[self._p_nnz_tilt:] = stiffness_curvature
         self.g[:self.nt] = tilt_gradient
         self.g[self.nt:] = 0.0
@@ -246,43 +250,27 @@ class ResolverQP:
 
     def dense_constraints(self) -> np.ndarray:
         """The constraint matrix ``A`` ``(6N, 3N)`` as a dense array (current values)."""
-        n = self.module_count
-        a = np.zeros((2 * self.nx, self.nx))
-        cols = np.arange(self.nx)
-        a[cols, cols] = 1.0
-        module_of = np.r_[np.repeat(np.arange(n), 2), np.arange(n)]
-        for b in range(3):
-            a[self.nx + 3 * module_of + b, cols] = self._ax[:, 1 + b]
-        return a
+        return self._active_rows(np.arange(2 * self.nx))
 
-    def _refine(self, y: np.ndarray) -> np.ndarray | None:
+    def _active_rows(self, rows: np.ndarray) -> np.ndarray:
+        """Dense rows of ``A`` (identity rows, then pressure rows of three entries)."""
+        nx, nt = self.nx, self.nt
+        out = np.zeros((rows.size, nx))
+        var = rows < nx
+        out[np.flatnonzero(var), rows[var]] = 1.0
+        where = np.flatnonzero(~var)
+        r = rows[~var] - nx
+        k, b = r // 3, r % 3
+        out[where, 2 * k] = self._ax[2 * k, 1 + b]
+        out[where, 2 * k + 1] = self._ax[2 * k + 1, 1 + b]
+        out[where, nt + k] = self._ax[nt + k, 1 + b]
+        return out
+
+    def _refine(self, y: np.ndarray | None) -> np.ndarray | None:
         """Exact solution on the active set OSQP's duals show, if it checks out."""
-        if y is None or not np.all(np.isfinite(y)):
+        if y is None:
             return None
-        scale = max(float(np.max(np.abs(y))), 1e-300)
-        lower = y < -1e-6 * scale
-        upper = y > 1e-6 * scale
-        active = np.flatnonzero(lower | upper)
-        if active.size > self.nx:
-            return None
-        a = self.dense_constraints()
-        p = np.zeros((self.nx, self.nx))
-        p[:self.nt, :self.nt] = self._hess
-        p[np.arange(self.nt, self.nx), np.arange(self.nt, self.nx)] = self._px[self._p_nnz_tilt:]
-        m = active.size
-        kkt = np.zeros((self.nx + m, self.nx + m))
-        kkt[:self.nx, :self.nx] = p
-        kkt[:self.nx, self.nx:] = a[active].T
-        kkt[self.nx:, :self.nx] = a[active]
-        rhs = np.r_[-self.g, np.where(lower[active], self.l[active], self.u[active])]
-        try:
-            sol = np.linalg.solve(kkt, rhs)
-        except np.linalg.LinAlgError:
-            return None
-        x, nu = sol[:self.nx], sol[self.nx:]
-        ax = a @ x
-        tol = 1e-9 * (1.0 + np.abs(ax))
-        if np.any(ax < self.l - tol) or np.any(ax > self.u + tol):
-            return None
-        signs_ok = np.all(nu[lower[active]] <= 1e-12) and np.all(nu[upper[active]] >= -1e-12)
-        return x if signs_ok and np.all(np.isfinite(x)) else None
+        x = np.empty(self.nx)
+        ok = refine_active_set(self._p_dense, self.g, self._ax, self.l, self.u,
+                               np.ascontiguousarray(y, dtype=float), self.module_count, x)
+        return x if ok else None
