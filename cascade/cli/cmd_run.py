@@ -15,7 +15,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "run", help="drive a configured chain to one end-effector goal",
         description="Resolve one goal on the chain of CONFIG and drive the simulated chain "
                     "to it in closed loop. With no --rpy-deg or --axis the goal is position "
-                    "only.")
+                    "only. Exit code 0 when the goal is reached (or clamped: met with a "
+                    "stiffness other than requested), 1 when it is unreachable or the closed "
+                    "loop missed it, 2 on an invalid config or argument.")
     parser.add_argument("config", type=Path, help="chain YAML")
     parser.add_argument("--pose", type=float, nargs=3, metavar=("X", "Y", "Z"), required=True,
                         help="tool position in the world [m]")
@@ -93,4 +95,4 @@ def run_command(args: argparse.Namespace) -> int:
                            [(k + 1, m["measured_alpha_x_deg"], m["measured_alpha_y_deg"],
                              m["stiffness_bar"], " ".join(f"{p:.2f}" for p in m["pressures_bar"]))
                             for k, m in enumerate(modules)]))
-    return 0 if outcome.status in ("reached", "clamped", "unreachable") else 1
+    return 0 if outcome.status in ("reached", "clamped") else 1
