@@ -271,6 +271,9 @@ class ResolverQP:
         if y is None:
             return None
         x = np.empty(self.nx)
-        ok = refine_active_set(self._p_dense, self.g, self._ax, self.l, self.u,
-                               np.ascontiguousarray(y, dtype=float), self.module_count, x)
+        try:
+            ok = refine_active_set(self._p_dense, self.g, self._ax, self.l, self.u,
+                                   np.ascontiguousarray(y, dtype=float), self.module_count, x)
+        except np.linalg.LinAlgError:   # a degenerate active set (dependent rows)
+            return None
         return x if ok else None

@@ -114,6 +114,20 @@ def test_qp_solves_a_box_constrained_least_squares_problem(shortcut):
     assert (qp.unconstrained_steps, qp.solves) == ((1, 1) if shortcut else (0, 2))
 
 
+def test_refinement_rejects_a_degenerate_active_set():
+    """Two identical active rows make the KKT system singular: no refinement, no crash."""
+    qp = ResolverQP(1)
+    qp.set_cost(np.eye(2), 1.0, np.array([-1.0, 0.0]))
+    qp.set_pressure_rows(np.array([[[1.0, 0.0], [1.0, 0.0], [0.0, 1.0]]]), np.zeros((1, 3)))
+    qp.l[:], qp.u[:] = -10.0, 10.0
+    qp.u[3:5] = 0.5                          # both rows say alpha_x step <= 0.5
+    y = np.zeros(6)
+    y[3:5] = 1.0
+    assert qp._refine(y) is None
+    sol = qp.solve()
+    assert sol.ok and sol.dq[0, 0] == pytest.approx(0.5, abs=1e-5)
+
+
 def test_load_rule_base_modules_need_more_stiffness_under_a_tip_payload(resolver_for):
     bare = resolver_for(3)
     loaded = resolver_for(3, payload={"mass_kg": 2.0, "offset_m": (0.0, 0.0, 0.0)})
