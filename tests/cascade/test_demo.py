@@ -143,3 +143,11 @@ def test_api_example_runs_headless(capsys, tmp_path) -> None:
     lines = [line for line in capsys.readouterr().out.splitlines() if " mm" in line]
     assert len(lines) == 4 and all(" reached " in line for line in lines)
     assert read_run_log(tmp_path / "api.jsonl").end["reason"] == "completed"
+
+
+def test_run_unreachable_pose_exits_1(capsys, tmp_path) -> None:
+    code = main(["run", str(_config(tmp_path, 1)), "--pose", "0.3", "0", "0.1", "--json",
+                 "--timeout-s", "3"])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 1 and out["status"] == "unreachable"
+    assert 0.0 <= out["pressure_min_bar"] and out["pressure_max_bar"] <= 5.0
