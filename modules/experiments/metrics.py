@@ -64,7 +64,7 @@ def settling_time_s(time_s: np.ndarray, response: np.ndarray, target: float,
         return 0.0
     if outside[-1] == len(time_s) - 1:
         return math.inf
-    return float(time_s[outside[-1] + 1] - time_s[0])
+    return round(float(time_s[outside[-1] + 1] - time_s[0]), 9)  # no float-subtraction tails
 
 
 def first_maximum_s(time_s: np.ndarray, progress: np.ndarray, drop: float) -> float:
@@ -77,7 +77,7 @@ def first_maximum_s(time_s: np.ndarray, progress: np.ndarray, drop: float) -> fl
     running = np.maximum.accumulate(progress)
     fallen = np.nonzero(running - progress > drop)[0]
     end = fallen[0] if fallen.size else len(progress)
-    return float(time_s[int(np.argmax(progress[:end]))] - time_s[0])
+    return round(float(time_s[int(np.argmax(progress[:end]))] - time_s[0]), 9)
 
 
 def step_metrics(time_s: np.ndarray, response_deg: np.ndarray, from_deg: float,
