@@ -7,7 +7,10 @@
    against the plain per-reference loop of the same algorithm, in the same process; the
    ratio of medians is the figure (machines are noisy). Results are checked equal.
 
-Run: ``python benchmarks/bench_calibration.py [--runs 3] [--subset 2000] [--json]``.
+Run: ``python benchmarks/bench_calibration.py [--runs 3] [--subset 20000] [--json]``
+(the loop costs about 140 us per query, so large subsets take a while: 20,000 x 3 levels
+about 8 s per repeat). Small batches favour the loop: per-epoch tree builds dominate
+(2,000 references: about x5; 20,000: about x23; the full grid runs at about 6 us/query).
 """
 
 from __future__ import annotations
@@ -84,9 +87,9 @@ def bench_algorithm1(subset: int, repeats: int) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=3, help="pipeline repetitions")
-    parser.add_argument("--subset", type=int, default=2000,
+    parser.add_argument("--subset", type=int, default=20000,
                         help="references per level of the Algorithm 1 comparison")
-    parser.add_argument("--repeats", type=int, default=3, help="Algorithm 1 repetitions")
+    parser.add_argument("--repeats", type=int, default=2, help="Algorithm 1 repetitions")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     result = {"cpus": os.cpu_count(), "load_average_1min": round(os.getloadavg()[0], 2),
