@@ -266,6 +266,8 @@ class Chain:
     def __exit__(self, exc_type: type | None, exc: BaseException | None, tb: object) -> None:
         if exc_type is KeyboardInterrupt:
             self.close("interrupted")
+        elif exc_type is SystemExit:
+            self.close("terminated")
         elif exc_type is not None:
             self.close(f"error: {exc_type.__name__}: {exc}")
         else:

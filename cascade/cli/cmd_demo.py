@@ -39,6 +39,24 @@ def open_viewer(chain_model, show: bool, record: Path | None, quiet: bool):
     return viewer
 
 
+def exit_on_sigterm() -> None:
+    """Turn SIGTERM into ``SystemExit(143)`` so the log is closed and MeshCat is stopped.
+
+    Python's default SIGTERM action ends the process without unwinding, which would leave
+    the meshcat server (a child in its own session) running.
+    """
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return
+
+    def handler(signum: int, frame: object) -> None:
+        raise SystemExit(128 + signum)
+
+    signal.signal(signal.SIGTERM, handler)
+
+
 def load_chain_config(path: Path | None):
     """The config at ``path`` or the built-in default."""
     from cascade.config import default_config, load_config
@@ -52,6 +70,7 @@ def run_demo_command(args: argparse.Namespace) -> int:
     from cascade.demo import demo_goals, outcome_dict, run_demo
     from cascade.model import build_chain
 
+    exit_on_sigterm()
     config = load_chain_config(args.config)
     viewer = None
     if not args.no_viz or args.record is not None:

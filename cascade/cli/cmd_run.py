@@ -52,13 +52,14 @@ def run_command(args: argparse.Namespace) -> int:
     import numpy as np
 
     from cascade.chain_runtime import Chain
-    from cascade.cli.cmd_demo import load_chain_config, open_viewer
+    from cascade.cli.cmd_demo import exit_on_sigterm, load_chain_config, open_viewer
     from cascade.demo import outcome_dict
     from cascade.model import build_chain
     from modules.errors import InvalidInputError
 
     if not (math.isfinite(args.timeout_s) and args.timeout_s > 0):
         raise InvalidInputError("--timeout-s", "must be a positive number of seconds")
+    exit_on_sigterm()
     config = load_chain_config(args.config)
     goal = make_goal(args.pose, args.rpy_deg, args.axis)
     viewer = None

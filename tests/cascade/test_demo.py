@@ -97,7 +97,10 @@ def _is_running(pid: int) -> bool:
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="reads /proc")
-def test_sigint_keeps_the_log_and_leaves_no_meshcat_server(tmp_path) -> None:
+@pytest.mark.parametrize(("sig", "code", "reason"), [(signal.SIGINT, 130, "interrupted"),
+                                                     (signal.SIGTERM, 143, "terminated")])
+def test_signal_keeps_the_log_and_leaves_no_meshcat_server(tmp_path, sig, code,
+                                                           reason) -> None:
     log = tmp_path / "run.jsonl"
     proc = subprocess.Popen([sys.executable, "-m", "cascade", "demo", "--log", str(log)],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
@@ -114,16 +117,16 @@ def test_sigint_keeps_the_log_and_leaves_no_meshcat_server(tmp_path) -> None:
             assert proc.poll() is None, proc.stderr.read()
             time.sleep(0.1)
         assert server is not None, "the demo did not start its viewer and log in time"
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(sig)
         out, err = proc.communicate(timeout=30)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    assert proc.returncode == 130, err
+    assert proc.returncode == code, err
     assert "MeshCat: http://" in out
     run = read_run_log(log)
-    assert run.end is not None and run.end["reason"] == "interrupted"
+    assert run.end is not None and run.end["reason"] == reason
     assert len(run.time_s) > 100 and not run.truncated_tail
     assert np.allclose(np.diff(run.time_s), 0.01)  # every cycle up to the interrupt
     deadline = time.monotonic() + 5
