@@ -517,14 +517,10 @@ class Resolver:
         """
         n, nt, qp = self.module_count, 2 * self.module_count, self.qp
         ev = self.ff.evaluate(it.tilts, it.stiffness)
-        jw = term.jacobian * w[:, None]
-        jtj = jw.T @ jw
-        d = max(float(jtj.diagonal().max()), 1e-12)
-        hess = jtj.copy()
-        hess.flat[::nt + 1] += mu + self._reg * d + self._w_post2
         t = it.tilts.reshape(-1)
-        g_t = self._w_post2 * t - jw.T @ werr
-        qp.set_cost(hess, self._c_s * d, g_t)
+        _, add = qp.assemble_cost(term.jacobian, w, term.error, t, mu, self._reg,
+                                  self._w_post2, self._c_s)
+        g_t = qp.g[:nt].copy()
         qp.set_pressure_rows(ev.dp_dtilt_bar_per_rad, ev.dp_dagr)
         p_now = ev.pressures_bar.reshape(-1)
         margin = np.zeros(3 * n)
@@ -549,8 +545,10 @@ class Resolver:
             else:
                 cand = self._backtrack(it, cand)
         dq = (cand.tilts - it.tilts).reshape(-1)
-        # Merit decrease the undamped Gauss-Newton model predicts for the taken step.
-        predicted = -float(2.0 * g_t @ dq + dq @ jtj @ dq + self._w_post2 * dq @ dq)
+        # Merit decrease the undamped Gauss-Newton model predicts for the taken step
+        # (the tilt block minus the damping and regularisation is J_w^T J_w + w_post^2 I).
+        h_gn = qp.tilt_block()
+        predicted = -float(2.0 * g_t @ dq + dq @ h_gn @ dq - (add - self._w_post2) * (dq @ dq))
         return cand, predicted
 
     def _backtrack(self, it: _Iterate, cand: _Iterate) -> _Iterate:

@@ -377,3 +377,65 @@ def refine_active_set(p_dense, g, ax, lower, upper, y, n, x_out):  # pragma: no 
     for i in range(nx):
         x_out[i] = sol[i]
     return True
+
+
+@njit(cache=True)
+def assemble_cost(jac, w, err, tilts, mu, reg, w_post2, c_s, px, p_dense,
+                  g):  # pragma: no cover - compiled
+    """Cost of the resolver QP from the weighted goal error (one pass, no temporaries).
+
+    ``H = J_w^T J_w + (mu + reg d + w_post^2) I`` with ``J_w = diag(w) J`` and ``d`` the
+    largest diagonal entry of ``J_w^T J_w``; ``g = w_post^2 t - J_w^T (w e)``; the stiffness
+    block is ``c_s d I`` with no linear term.
+
+    Args:
+        jac: ``(m, 2N)`` goal Jacobian.
+        w: ``(m,)`` row weights.
+        err: ``(m,)`` goal error.
+        tilts: ``(2N,)`` current tilts [rad].
+        mu: Levenberg-Marquardt damping.
+        reg: Tikhonov term relative to ``d``.
+        w_post2: Squared posture weight.
+        c_s: Stiffness step cost relative to ``d``.
+        px: ``P`` values in CSC order (upper triangle of ``H`` column by column, then the
+            stiffness diagonal), written in place.
+        p_dense: ``(3N, 3N)`` dense ``P``, written in place.
+        g: ``(3N,)`` linear term, written in place.
+
+    Returns:
+        ``(d, add)`` with ``add = mu + reg d + w_post^2`` the term added to the diagonal of
+        the tilt block (``p_dense`` minus it is ``J_w^T J_w``).
+    """
+    m, nt = jac.shape
+    nx = p_dense.shape[0]
+    jw = np.empty((m, nt))
+    for i in range(m):
+        for j in range(nt):
+            jw[i, j] = w[i] * jac[i, j]
+    d = 1e-12
+    for a in range(nt):
+        for b in range(a, nt):
+            acc = 0.0
+            for i in range(m):
+                acc += jw[i, a] * jw[i, b]
+            p_dense[a, b] = acc
+            p_dense[b, a] = acc
+        d = max(d, p_dense[a, a])
+    add = mu + reg * d + w_post2
+    for a in range(nt):
+        p_dense[a, a] += add
+        acc = 0.0
+        for i in range(m):
+            acc += jw[i, a] * w[i] * err[i]
+        g[a] = w_post2 * tilts[a] - acc
+    k = 0
+    for b in range(nt):
+        for a in range(b + 1):
+            px[k] = p_dense[a, b]
+            k += 1
+    for j in range(nt, nx):
+        p_dense[j, j] = c_s * d
+        px[k] = c_s * d
+        g[j] = 0.0
+        k += 1
+    return d, add

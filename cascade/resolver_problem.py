@@ -27,7 +27,7 @@ import numpy as np
 import osqp
 from scipy import sparse
 
-from cascade.resolver_kernels import refine_active_set, tilt_step_feasible
+from cascade.resolver_kernels import assemble_cost, refine_active_set, tilt_step_feasible
 
 SOLVED = osqp.SolverStatus.OSQP_SOLVED
 SOLVED_INACCURATE = osqp.SolverStatus.OSQP_SOLVED_INACCURATE
@@ -153,6 +153,26 @@ class ResolverQP:
         self._px[self._p_nnz_tilt:] = stiffness_curvature
         self.g[:self.nt] = tilt_gradient
         self.g[self.nt:] = 0.0
+
+    def assemble_cost(self, jacobian: np.ndarray, weights: np.ndarray, error: np.ndarray,
+                      tilts: np.ndarray, mu: float, reg: float, w_post2: float,
+                      c_s: float) -> tuple[float, float]:
+        """Build the cost from the weighted goal error in place.
+
+        See :func:`cascade.resolver_kernels.assemble_cost` for the arguments.
+
+        Returns:
+            ``(d, add)``: the largest diagonal entry of ``J_w^T J_w`` and the term added to
+            the tilt block's diagonal.
+        """
+        d, add = assemble_cost(np.ascontiguousarray(jacobian), weights, error, tilts, mu, reg,
+                               w_post2, c_s, self._px, self._p_dense, self.g)
+        self._hess = self._p_dense[:self.nt, :self.nt]
+        return d, add
+
+    def tilt_block(self) -> np.ndarray:
+        """The tilt block ``H`` of the current cost (a view)."""
+        return self._hess
 
     def set_pressure_rows(self, dp_dtilt: np.ndarray, dp_ds: np.ndarray) -> None:
         """Set the linearised pressure rows' coefficients.
