@@ -170,6 +170,17 @@ class CompensatedFeedForward(FeedForward):
         """Feed-forward pressures plus the load offset ``(3,)`` [bar] (not clamped)."""
         return self.base_pressures_bar(reference_deg, stiffness_bar) + self.offset_bar
 
+    def pressures_at_levels(self, reference_deg: np.ndarray,
+                            levels_bar: np.ndarray) -> np.ndarray:
+        """Feed-forward plus load offset ``(L, 3)`` [bar] at one tilt for many levels."""
+        ax, ay = float(reference_deg[0]), float(reference_deg[1])
+        levels = np.asarray(levels_bar, dtype=float)
+        clamped = np.clip(levels, self.p_agr_min_bar, self.p_agr_max_bar)
+        powers = ((clamped[:, None] - self._centre) / self._half) ** self._orders
+        surface = (powers @ self._coeffs.T).reshape(-1, 3, 6)
+        basis = np.array([1.0, ax, ay, ax * ax, ax * ay, ay * ay])
+        return surface @ basis + ((levels - clamped) / 3.0)[:, None] + self.offset_bar
+
 
 def stability_stiffness_bar(chain: ChainModel, feedforward: list[FeedForward],
                             requested_bar: np.ndarray, p_agr_max_bar: np.ndarray,

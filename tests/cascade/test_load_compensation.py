@@ -32,6 +32,10 @@ def test_fast_feedforward_equals_the_controllers(ff: FeedForward) -> None:
         np.testing.assert_allclose(fast(ref, s), ff(ref, s), atol=1e-12)
     fast.offset_bar = np.array([0.1, -0.2, 0.1])
     np.testing.assert_allclose(fast(ref, s), ff(ref, s) + fast.offset_bar, atol=1e-12)
+    levels = np.linspace(0.0, 15.0, 31)
+    np.testing.assert_allclose(fast.pressures_at_levels(ref, levels),
+                               ff.pressures_at_levels(ref, levels) + fast.offset_bar,
+                               atol=1e-12)
 
 
 def test_offsets_balance_gravity_and_keep_p_agr(ff: FeedForward) -> None:
