@@ -348,21 +348,20 @@ class Chain:
                 ramp = self.stiffness_ramp_s if big else self.task_every * self.control_period_s
                 ctrl.set_stiffness(float(stiffness[k]), ramp_s=ramp)
         self.stiffness_target_bar = stiffness
-        self._update_load_compensation(refresh_damping=s >= 1.0 or self._task_cycles % 10 == 0)
+        self._update_load_compensation(refresh=s >= 1.0 or self._task_cycles % 10 == 0)
         if s >= 1.0:
             self.last_result = result
             self._motion = None
         self._task_cycles += 1
 
-    def _update_load_compensation(self, refresh_damping: bool = True) -> None:
+    def _update_load_compensation(self, refresh: bool = True) -> None:
         if self.load_compensation is None:
             return
         ref_deg = np.degrees(self.reference_tilts_rad)
         ff = np.array([ctrl.feedforward.base_pressures_bar(ref_deg[k],
                                                            self.stiffness_target_bar[k])
                        for k, ctrl in enumerate(self.controllers)])
-        offsets = self.load_compensation.offsets_bar(self.reference_tilts_rad, ff,
-                                                     refresh_damping)
+        offsets = self.load_compensation.offsets_bar(self.reference_tilts_rad, ff, refresh)
         for k, ctrl in enumerate(self.controllers):
             ctrl.feedforward.offset_bar = offsets[k]
 

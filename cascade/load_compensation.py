@@ -55,6 +55,7 @@ class LoadCompensation:
         self.inertia_kg_m2 = np.array([0.5 * (m[i, i] + m[j, j]) for i, j in self._idx])
 
         self._balance = np.zeros((chain.module_count, 3, 3))
+        self._mapped = False
         self.damping_nm_s_per_rad = np.zeros(chain.module_count)
 
     def _residual(self, tilts: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -63,11 +64,15 @@ class LoadCompensation:
         return self.forces.static_torques(tilts, p) - gravity
 
     def offsets_bar(self, tilts_rad: np.ndarray, pressures_bar: np.ndarray,
-                    refresh_damping: bool = True) -> np.ndarray:
+                    refresh: bool = True) -> np.ndarray:
         """Offsets ``(N, 3)`` [bar] to add to the feed-forward ``pressures_bar`` ``(N, 3)``.
 
-        Also refreshes the torque-to-pressure map used by :meth:`damping_offsets_bar`, and
-        with ``refresh_damping`` the sway damping coefficients (from the tilt stiffness).
+        Args:
+            tilts_rad: Reference tilts ``(N, 2)`` [rad].
+            pressures_bar: Feed-forward pressures at those tilts ``(N, 3)`` [bar].
+            refresh: Also recompute the torque-to-pressure map (used here and by
+                :meth:`damping_offsets_bar`) and the sway damping; without, the last ones
+                are used (they change slowly along a path).
         """
         tilts = np.ascontiguousarray(tilts_rad, dtype=float)
         p = np.ascontiguousarray(pressures_bar, dtype=float)
@@ -76,18 +81,20 @@ class LoadCompensation:
         gravity = pin.computeGeneralizedGravity(self.model, self.data, q)[self._idx]
         heights = self.forces.heights(tilts)
         b0 = self.forces.static_torques(tilts, p, heights)
-        d = np.empty((n, 2, 3))
-        for i in range(3):  # gravity does not depend on the pressures
-            pi = p.copy()
-            pi[:, i] += _DP_BAR
-            d[:, :, i] = (self.forces.static_torques(tilts, pi, heights) - b0) / _DP_BAR
-        a = np.concatenate([d, np.ones((n, 1, 3))], axis=1)
-        try:
-            self._balance = np.linalg.inv(a)
-        except np.linalg.LinAlgError:
-            self._balance = np.zeros((n, 3, 3))
-            return np.zeros_like(p)
-        if refresh_damping:
+        if refresh or not self._mapped:
+            d = np.empty((n, 2, 3))
+            for i in range(3):  # gravity does not depend on the pressures
+                pi = p.copy()
+                pi[:, i] += _DP_BAR
+                d[:, :, i] = (self.forces.static_torques(tilts, pi, heights) - b0) / _DP_BAR
+            a = np.concatenate([d, np.ones((n, 1, 3))], axis=1)
+            try:
+                self._balance = np.linalg.inv(a)
+            except np.linalg.LinAlgError:
+                self._balance = np.zeros((n, 3, 3))
+                self._mapped = False
+                return np.zeros_like(p)
+            self._mapped = True
             total, bellows = self.tilt_stiffness(tilts, p)
             # A module near buckling (gravity eating its stiffness) needs the damping most:
             # size it on at least a fraction of the bellows' own stiffness.
