@@ -38,6 +38,7 @@ Example::
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass
@@ -47,7 +48,7 @@ import numpy as np
 import pinocchio as pin
 
 from cascade.errors import CascadeError
-from cascade.goals import ErrorTerm, Goal, GoalError
+from cascade.goals import _POSITION_ROWS, ErrorTerm, Goal, GoalError, PositionGoal
 from cascade.model import Chain
 from cascade.resolver_feedforward import StackedFeedForward
 from cascade.resolver_kernels import band_violation, fill_bounds
@@ -102,10 +103,12 @@ class ResolverResult:
 
     Attributes:
         status: ``reached``, ``clamped`` or ``unreachable`` (see the module docstring).
-        modules: Per-module targets, base to tip.
         tilts_rad: ``(N, 2)`` tilts ``(alpha_x, alpha_y)`` [rad].
         stiffness_bar: ``(N,)`` aggregate pressures [bar].
         pressures_bar: ``(N, 3)`` feed-forward bellows pressures [bar].
+        min_stiffness_bar: ``(N,)`` load-dependent minimum ``P_agr`` at the tilts [bar]
+            (``inf`` where no ``P_agr`` in range carries the load).
+        stiffness_clamped: ``(N,)`` True where limits moved ``P_agr`` off the request.
         position_error_m: Remaining position error [m].
         orientation_error_rad: Remaining orientation error [rad] (``None``: position goal).
         tip_position_m: Achieved position of the goal frame [m].
@@ -114,15 +117,16 @@ class ResolverResult:
         qp_solves: OSQP solves (including re-solves after tightening).
         unconstrained_steps: Iterations whose QP solution was the unconstrained minimiser
             (feasible for every constraint, so OSQP was not needed).
-        qp_failures: Solves whose status was not ``solved`` (their step was discarded).
+        qp_failures: Solves whose status was not usable (their step was discarded).
         solve_time_s: Wall time of the call [s].
     """
 
     status: Status
-    modules: tuple[ModuleTarget, ...]
     tilts_rad: np.ndarray
     stiffness_bar: np.ndarray
     pressures_bar: np.ndarray
+    min_stiffness_bar: np.ndarray
+    stiffness_clamped: np.ndarray
     position_error_m: float
     orientation_error_rad: float | None
     tip_position_m: np.ndarray
@@ -132,6 +136,16 @@ class ResolverResult:
     unconstrained_steps: int
     qp_failures: int
     solve_time_s: float
+
+    @functools.cached_property
+    def modules(self) -> tuple[ModuleTarget, ...]:
+        """Per-module targets, base to tip."""
+        return tuple(
+            ModuleTarget(float(t[0]), float(t[1]), float(s), tuple(float(v) for v in p),
+                         float(s_min), bool(c))
+            for t, s, p, s_min, c in zip(self.tilts_rad, self.stiffness_bar,
+                                         self.pressures_bar, self.min_stiffness_bar,
+                                         self.stiffness_clamped, strict=True))
 
     @property
     def position_error_mm(self) -> float:
@@ -426,8 +440,8 @@ class Resolver:
         best: _Best | None = None
         run_best = math.inf
         s_floor = self._s_lo
-        weights = self._weights(goal, goal.error_term(pin.SE3.Identity(), np.zeros(
-            (6, 2 * n))).row_is_position)
+        weights = self._weights(goal, _POSITION_ROWS[:3] if isinstance(goal, PositionGoal)
+                                else _POSITION_ROWS)
         max_iter = self.settings.max_iterations
         while True:
             q, pose, jac6 = self._kinematics(it.tilts, frame)
@@ -578,13 +592,9 @@ class Resolver:
             status = "clamped"
         else:
             status = "reached"
-        modules = tuple(
-            ModuleTarget(float(it.tilts[k, 0]), float(it.tilts[k, 1]), float(it.stiffness[k]),
-                         tuple(float(v) for v in pressures[k]), float(s_min[k]),
-                         bool(clamped[k]))
-            for k in range(self.module_count))
-        return ResolverResult(status=status, modules=modules, tilts_rad=it.tilts.copy(),
+        return ResolverResult(status=status, tilts_rad=it.tilts.copy(),
                               stiffness_bar=it.stiffness.copy(), pressures_bar=pressures,
+                              min_stiffness_bar=s_min, stiffness_clamped=clamped,
                               position_error_m=float(pos_err), orientation_error_rad=ori_err,
                               tip_position_m=pose.translation.copy(),
                               tip_rotation=pose.rotation.copy(), iterations=iterations,
