@@ -24,15 +24,17 @@ and the residual says how far off they are).
 Example::
 
     from cascade.config import default_config
-    from cascade.goals import PoseGoal
+    from cascade.goals import PoseGoal, PositionGoal
     from cascade.model import build_chain
     from cascade.resolver import Resolver
 
     resolver = Resolver(build_chain(default_config()))
-    result = resolver.solve(PoseGoal.from_rpy((0.03, 0.0, 0.50), (0.0, 0.1, 0.0)))
+    goal = PoseGoal.from_rpy((-0.0014, -0.0279, 0.4788), (0.0699, 0.0521, 0.0064))  # m, rad
+    result = resolver.solve(goal)
     result.status, result.position_error_mm, result.modules[0].alpha_x_rad
-    # next goal, warm-started from the last targets:
-    resolver.solve(goal, initial_tilts_rad=result.tilts_rad,
+    # the next goal of a trajectory, warm-started from the last targets:
+    nearby = PositionGoal((0.0, -0.0279, 0.4788))
+    resolver.solve(nearby, initial_tilts_rad=result.tilts_rad,
                    initial_stiffness_bar=result.stiffness_bar)
 """
 

@@ -283,3 +283,14 @@ def test_malformed_starts_are_rejected(resolver_for):
         r.solve(goal, initial_stiffness_bar=[math.inf, 9.0])
     with pytest.raises(GoalError):
         r.solve(PositionGoal((0.0, 0.0, 0.3), stiffness_bar=(9.0,)))
+
+
+def test_module_docstring_example_runs():
+    import cascade.resolver as module
+
+    block = module.__doc__.split("Example::")[1]
+    code = "\n".join(line[4:] for line in block.splitlines() if line.startswith("    "))
+    namespace: dict = {}
+    exec(code, namespace)  # noqa: S102 - our own documented example
+    assert namespace["result"].status == "reached"
+    assert namespace["result"].position_error_mm <= MAX_POSITION_MM
