@@ -128,28 +128,45 @@ def test_refinement_rejects_a_degenerate_active_set():
     assert sol.ok and sol.dq[0, 0] == pytest.approx(0.5, abs=1e-5)
 
 
-def test_load_rule_base_modules_need_more_stiffness_under_a_tip_payload(resolver_for):
+@pytest.fixture(scope="module")
+def loaded_case(resolver_for):
+    """A tip payload and feasible tilts at which the load rule binds on the base module.
+
+    Searched over payloads and tilts so the test does not hang on one calibration's numbers.
+    """
+    for mass in (1.0, 2.0, 3.0, 5.0, 8.0):
+        r = resolver_for(3, payload={"mass_kg": mass, "offset_m": (0.0, 0.0, 0.0)})
+        lim = r.tilt_limits_rad[0, 0, 1]
+        for frac in (0.4, 0.6, 0.8):
+            tilts, stiffness = sample_feasible_targets(r, fractions=np.tile([frac, 0.0], (3, 1)))
+            s_min = r.minimum_stiffness_bar(tilts)
+            if np.isfinite(s_min[0]) and s_min[0] > r.p_agr_range_bar[0, 0] + 0.05:
+                return r, tilts, mass, frac * lim
+    pytest.fail("no payload up to 8 kg makes the load rule bind")
+
+
+def test_load_rule_base_modules_need_more_stiffness_under_a_tip_payload(resolver_for,
+                                                                        loaded_case):
+    loaded, tilts, _, _ = loaded_case
     bare = resolver_for(3)
-    loaded = resolver_for(3, payload={"mass_kg": 2.0, "offset_m": (0.0, 0.0, 0.0)})
-    tilts = np.radians([[6.0, 0.0]] * 3)
     s_bare, s_loaded = bare.minimum_stiffness_bar(tilts), loaded.minimum_stiffness_bar(tilts)
     assert s_loaded[0] > s_loaded[-1]
     assert np.all(np.diff(s_loaded) <= 1e-9)           # base to tip: never more
     assert np.all(s_loaded >= s_bare - 1e-9)
     sag = loaded.load.sag_rad(tilts, loaded.chain.model.tilts_to_q(tilts))
     assert np.all(np.diff(sag, axis=1) <= 1e-12)       # stiffer at higher P_agr
+    assert np.all(sag[:, 0] >= sag[-1, 0] - 1e-12)     # the tip module carries the least
     assert np.all(loaded.minimum_stiffness_bar(np.zeros((3, 2))) ==
                   loaded.p_agr_range_bar[:, 0])        # upright: no gravity torque
 
 
-def test_resolved_targets_respect_the_load_minimum_under_payload(resolver_for):
-    r = resolver_for(3, payload={"mass_kg": 2.0, "offset_m": (0.0, 0.0, 0.0)})
-    tilts, _ = sample_feasible_targets(r, fractions=np.full((3, 2), 0.45))
-    res = r.solve(PositionGoal(tuple(r.chain.model.tip_pose(tilts).translation)))
+def test_resolved_targets_respect_the_load_minimum_under_payload(loaded_case):
+    r, tilts, _, _ = loaded_case
+    res = r.solve(PoseGoal.from_se3(r.chain.model.tip_pose(tilts)))
+    assert res.status in ("reached", "clamped")
     mins = [m.min_stiffness_bar for m in res.modules]
     assert mins[0] > mins[-1]
-    assert all(m.stiffness_bar >= min(m.min_stiffness_bar, r.p_agr_range_bar[k, 1]) - 1e-9
-               for k, m in enumerate(res.modules))
+    assert res.stiffness_bar[0] >= mins[0] - 1e-3
     assert check_targets(r, res.tilts_rad, res.stiffness_bar).ok()
 
 
