@@ -40,11 +40,9 @@ Example::
 
 from __future__ import annotations
 
-import functools
 import math
 import time
 from dataclasses import dataclass
-from typing import Literal
 
 import numpy as np
 import pinocchio as pin
@@ -52,113 +50,20 @@ import pinocchio as pin
 from cascade.errors import CascadeError
 from cascade.goals import _POSITION_ROWS, ErrorTerm, Goal, GoalError, PositionGoal
 from cascade.model import Chain
+from cascade.resolver_damping import LevenbergMarquardt
 from cascade.resolver_feedforward import StackedFeedForward
 from cascade.resolver_kernels import band_violation, fill_bounds
 from cascade.resolver_load import LoadRule
 from cascade.resolver_problem import QPSettings, ResolverQP
+from cascade.resolver_result import STATUSES, ModuleTarget, ResolverResult, Status
 
-Status = Literal["reached", "clamped", "unreachable"]
-STATUSES: tuple[str, ...] = ("reached", "clamped", "unreachable")
+__all__ = ["STATUSES", "InfeasibleStartError", "ModuleTarget", "Resolver", "ResolverResult",
+           "Status"]
 
 _STIFFNESS_TOL_BAR = 1e-3
 # The load minimum is re-evaluated (and ratchets) at every iterate, so P_agr trails it by
 # one step; the final settle closes the gap where the bellows band allows.
 _LOAD_TOL_BAR = 1e-3
-
-
-@dataclass(frozen=True)
-class ModuleTarget:
-    """Targets of one module.
-
-    Attributes:
-        alpha_x_rad: Tilt about x [rad].
-        alpha_y_rad: Tilt about y [rad].
-        stiffness_bar: Aggregate pressure ``P_agr`` [bar].
-        pressures_bar: Bellows pressures 1, 2, 3 predicted by the module's feed-forward model
-            at these targets [bar].
-        min_stiffness_bar: Load-dependent minimum ``P_agr`` at these tilts [bar]
-            (``inf`` if no ``P_agr`` in range carries the load).
-        stiffness_clamped: True if limits moved ``P_agr`` away from the request.
-    """
-
-    alpha_x_rad: float
-    alpha_y_rad: float
-    stiffness_bar: float
-    pressures_bar: tuple[float, float, float]
-    min_stiffness_bar: float
-    stiffness_clamped: bool
-
-    @property
-    def alpha_x_deg(self) -> float:
-        """Tilt about x [deg]."""
-        return math.degrees(self.alpha_x_rad)
-
-    @property
-    def alpha_y_deg(self) -> float:
-        """Tilt about y [deg]."""
-        return math.degrees(self.alpha_y_rad)
-
-
-@dataclass(frozen=True)
-class ResolverResult:
-    """Outcome of :meth:`Resolver.solve`.
-
-    Attributes:
-        status: ``reached``, ``clamped`` or ``unreachable`` (see the module docstring).
-        tilts_rad: ``(N, 2)`` tilts ``(alpha_x, alpha_y)`` [rad].
-        stiffness_bar: ``(N,)`` aggregate pressures [bar].
-        pressures_bar: ``(N, 3)`` feed-forward bellows pressures [bar].
-        min_stiffness_bar: ``(N,)`` load-dependent minimum ``P_agr`` at the tilts [bar]
-            (``inf`` where no ``P_agr`` in range carries the load).
-        stiffness_clamped: ``(N,)`` True where limits moved ``P_agr`` off the request.
-        position_error_m: Remaining position error [m].
-        orientation_error_rad: Remaining orientation error [rad] (``None``: position goal).
-        tip_position_m: Achieved position of the goal frame [m].
-        tip_rotation: Achieved orientation ``R_world_frame`` (3 x 3).
-        iterations: Resolver iterations.
-        qp_solves: OSQP solves (including re-solves after tightening).
-        unconstrained_steps: Iterations whose QP solution was the unconstrained minimiser
-            (feasible for every constraint, so OSQP was not needed).
-        qp_failures: Solves whose status was not usable (their step was discarded).
-        solve_time_s: Wall time of the call [s].
-    """
-
-    status: Status
-    tilts_rad: np.ndarray
-    stiffness_bar: np.ndarray
-    pressures_bar: np.ndarray
-    min_stiffness_bar: np.ndarray
-    stiffness_clamped: np.ndarray
-    position_error_m: float
-    orientation_error_rad: float | None
-    tip_position_m: np.ndarray
-    tip_rotation: np.ndarray
-    iterations: int
-    qp_solves: int
-    unconstrained_steps: int
-    qp_failures: int
-    solve_time_s: float
-
-    @functools.cached_property
-    def modules(self) -> tuple[ModuleTarget, ...]:
-        """Per-module targets, base to tip."""
-        return tuple(
-            ModuleTarget(float(t[0]), float(t[1]), float(s), tuple(float(v) for v in p),
-                         float(s_min), bool(c))
-            for t, s, p, s_min, c in zip(self.tilts_rad, self.stiffness_bar,
-                                         self.pressures_bar, self.min_stiffness_bar,
-                                         self.stiffness_clamped, strict=True))
-
-    @property
-    def position_error_mm(self) -> float:
-        """Remaining position error [mm]."""
-        return self.position_error_m * 1e3
-
-    @property
-    def orientation_error_deg(self) -> float | None:
-        """Remaining orientation error [deg] (``None`` for a position goal)."""
-        e = self.orientation_error_rad
-        return None if e is None else math.degrees(e)
 
 
 class InfeasibleStartError(CascadeError):
@@ -195,41 +100,6 @@ class _Best:
     pos_err: float
     ori_err: float | None
     s_lo: np.ndarray
-
-
-class _Damping:
-    """Levenberg-Marquardt damping with Nielsen's update from the gain ratio.
-
-    Args:
-        tau: Initial damping relative to the largest diagonal entry of ``J^T W^2 J``.
-    """
-
-    def __init__(self, tau: float) -> None:
-        self.tau = tau
-        self.mu: float | None = None
-        self.floor = 0.0
-        self.nu = 2.0
-
-    def start(self, weighted_jacobian: np.ndarray) -> None:
-        diag = np.einsum("ij,ij->j", weighted_jacobian, weighted_jacobian)
-        scale = float(diag.max(initial=0.0))
-        self.mu = self.tau * scale
-        self.floor = 1e-12 * scale
-
-    def accept(self, gain: float) -> None:
-        if self.mu is not None:
-            gain = min(max(gain, 0.0), 1.0)
-            self.mu = max(self.mu * max(0.1, 1.0 - (2.0 * gain - 1.0) ** 3), self.floor)
-        self.nu = 2.0
-
-    def reject(self) -> None:
-        if self.mu is not None:
-            self.mu = max(self.mu, 1e-12) * self.nu
-        self.nu *= 2.0
-
-    @property
-    def exhausted(self) -> bool:
-        return self.nu > 2.0 ** 24
 
 
 class Resolver:
@@ -437,7 +307,7 @@ class Resolver:
         self.qp.reset_warm_start()
         solves0, failures, iterations, stalls, restarts = self.qp.solves, 0, 0, 0, 0
         shortcuts0 = self.qp.unconstrained_steps
-        lm = _Damping(self._damping)
+        lm = LevenbergMarquardt(self._damping)
         prev: _Trial | None = None
         best: _Best | None = None
         run_best = math.inf
@@ -493,7 +363,7 @@ class Resolver:
                                                                          self._tilt_lo)
                 spread = self._restart_spread if restarts % 2 else 1.0
                 it = self._start(mid + spread * half * u, it.stiffness)
-                lm, prev, stalls, run_best = _Damping(self._damping), None, 0, math.inf
+                lm, prev, stalls, run_best = LevenbergMarquardt(self._damping), None, 0, math.inf
                 s_floor = self._s_lo
                 continue
             iterations += 1
