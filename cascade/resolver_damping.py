@@ -3,7 +3,8 @@
 The damping ``mu`` is added to the diagonal of the QP's tilt block. It starts at ``tau``
 times the largest diagonal entry of ``J^T W^2 J``; after an accepted step with gain ratio
 ``rho`` (actual over predicted merit decrease) it is scaled by
-``max(0.1, 1 - (2 rho - 1)^3)``; after a rejected step it is multiplied by ``nu``, which
+``max(0.1, 1 - (2 rho - 1)^3)``, or by 0.1 when ``rho > 0.75`` (the model is good: go
+Gauss-Newton fast); after a rejected step it is multiplied by ``nu``, which
 doubles on each consecutive rejection (K. Madsen, H. B. Nielsen, O. Tingleff, "Methods for
 non-linear least squares problems", 2004, section 3.2).
 """
@@ -37,7 +38,8 @@ class LevenbergMarquardt:
         """An accepted step with gain ratio ``gain``: lower ``mu`` (at most tenfold)."""
         if self.mu is not None:
             gain = min(max(gain, 0.0), 1.0)
-            self.mu = max(self.mu * max(0.1, 1.0 - (2.0 * gain - 1.0) ** 3), self.floor)
+            factor = 0.1 if gain > 0.75 else max(0.1, 1.0 - (2.0 * gain - 1.0) ** 3)
+            self.mu = max(self.mu * factor, self.floor)
         self.nu = 2.0
 
     def reject(self) -> None:
