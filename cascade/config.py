@@ -197,6 +197,7 @@ class ResolverConfig(BaseModel):
             (a local minimum, typically near a singular configuration of the chain).
         restart_below_mm: Only restart when the stalled position residual is below this
             [mm]; farther goals are taken as unreachable at once.
+        restart_below_deg: ... and the orientation residual below this [deg].
         restart_spread: Restart points are drawn uniformly from this fraction of every tilt
             range on odd restarts and from the whole range on even ones (deterministically:
             the same goal gives the same result) [1].
@@ -211,6 +212,7 @@ class ResolverConfig(BaseModel):
     max_iterations: int = Field(default=150, ge=1, le=10_000)
     restarts: int = Field(default=10, ge=0, le=100)
     restart_below_mm: float = Field(default=5.0, gt=0.0)
+    restart_below_deg: float = Field(default=2.0, gt=0.0)
     restart_spread: float = Field(default=0.5, gt=0.0, le=1.0)
 
 

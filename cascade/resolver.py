@@ -148,6 +148,7 @@ class Resolver:
         self._tol_ori = math.radians(cfg.orientation_tolerance_deg)
         self._restart_spread = cfg.restart_spread
         self._restart_below_m = cfg.restart_below_mm * 1e-3
+        self._restart_below_rad = math.radians(cfg.restart_below_deg)
         self._frame_cache: dict[str, int] = {}
         self._eye = np.eye(2 * n)
 
@@ -346,9 +347,11 @@ class Resolver:
             load_ok = bool(np.all(it.stiffness >= s_lo - _LOAD_TOL_BAR))
             stuck = (load_ok and stalls >= 4) or lm.exhausted
             if (load_ok and met) or iterations >= max_iter or stuck:
-                closest = pos_err if best is None else min(pos_err, best.pos_err)
-                if met or not stuck or restarts >= self.settings.restarts or \
-                        closest > self._restart_below_m:
+                near = (pos_err <= self._restart_below_m and (
+                    ori_err is None or ori_err <= self._restart_below_rad)) or (
+                    best is not None and best.pos_err <= self._restart_below_m and (
+                        best.ori_err is None or best.ori_err <= self._restart_below_rad))
+                if met or not stuck or restarts >= self.settings.restarts or not near:
                     break
                 # A local minimum short of the goal (typically a singular configuration of
                 # the chain): remember it and restart from a deterministic perturbation.

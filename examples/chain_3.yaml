@@ -29,6 +29,7 @@ resolver:
   max_iterations: 150
   restarts: 10             # restarts from other starts when stalled short of the goal
   restart_below_mm: 5.0    # ... but only if the residual is below this
+  restart_below_deg: 2.0
 tool_offset_m: [0.0, 0.0, 0.0]
 payload:
   mass_kg: 0.0
