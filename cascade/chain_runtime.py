@@ -180,6 +180,14 @@ class Chain:
         self.min_stiffness_bar = stability_stiffness_bar(
             self.built.model, [c.feedforward for c in self.controllers],
             np.zeros(n), self.built.p_agr_range_bar[:, 1])
+        needed = stability_stiffness_bar(
+            self.built.model, [c.feedforward for c in self.controllers], np.zeros(n),
+            np.array([3.0 * p.pressure_max_bar for p in self.built.profiles]))
+        self.warnings: tuple[str, ...] = tuple(
+            f"module {k + 1} needs P_agr >= {needed[k]:.1f} bar to stand without feedback "
+            f"(it carries the chain above), but its feed-forward model ends at "
+            f"{self.built.p_agr_range_bar[k, 1]:.1f} bar: expect slow settling or sway"
+            for k in range(n) if needed[k] > self.built.p_agr_range_bar[k, 1] + 1e-9)
         start_stiffness = np.maximum(self.built.stiffness_bar, self.min_stiffness_bar)
         for ctrl, s in zip(self.controllers, start_stiffness, strict=True):
             ctrl.set_stiffness(float(s))

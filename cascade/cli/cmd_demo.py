@@ -78,6 +78,8 @@ def run_demo_command(args: argparse.Namespace) -> int:
                              args.json)
     chain = Chain(config, seed=args.seed, log_path=args.log, viewer=viewer,
                   realtime=not args.no_viz)
+    for warning in chain.warnings:
+        print(f"cascade demo: warning: {warning}", file=sys.stderr)
     bar = None
     try:
         with chain:

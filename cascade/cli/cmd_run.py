@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 from pathlib import Path
 
 from cascade.cli.output import format_table, print_json
@@ -66,6 +67,8 @@ def run_command(args: argparse.Namespace) -> int:
     if args.viz or args.record is not None:
         viewer = open_viewer(build_chain(config).model, args.viz, args.record, args.json)
     chain = Chain(config, log_path=args.log, viewer=viewer, realtime=args.viz)
+    for warning in chain.warnings:
+        print(f"cascade run: warning: {warning}", file=sys.stderr)
     try:
         with chain:
             chain.home()

@@ -164,3 +164,10 @@ def test_a_hardware_adapter_drops_in() -> None:
 def test_adapter_count_must_match() -> None:
     with pytest.raises(ChainRuntimeError, match="2 adapters"):
         Chain(ChainConfig(name="hw", module_count=1), adapters=[object(), object()])
+
+
+def test_warns_when_a_base_module_cannot_be_made_stiff_enough() -> None:
+    heavy = ChainConfig(name="heavy", module_count=6, payload={"mass_kg": 1.0})
+    warnings = Chain(heavy).warnings
+    assert warnings and warnings[0].startswith("module 1 needs P_agr")
+    assert Chain(ChainConfig(name="light", module_count=2)).warnings == ()
