@@ -258,8 +258,11 @@ class Resolver:
         Per module (its pressures depend on its own tilt and ``P_agr`` only) the largest
         fraction of the way in ``1, 1/2, ..., 1/64`` whose pressures stay in the band.
         """
+        gap = target - stiffness
+        if float(np.max(np.abs(gap))) <= 1e-12:
+            return stiffness
         out = stiffness.copy()
-        todo = np.abs(target - stiffness) > 1e-12
+        todo = np.abs(gap) > 1e-12
         frac = 1.0
         for _ in range(7):
             if not todo.any():
@@ -380,7 +383,8 @@ class Resolver:
                 continue
             cand, predicted = step
             cand.stiffness = self._toward_preference(
-                cand.tilts, cand.stiffness, np.clip(pref_in_range, s_lo, self._s_hi))
+                cand.tilts, cand.stiffness, np.minimum(np.maximum(pref_in_range, s_lo),
+                                                       self._s_hi))
             # A step that raised P_agr to the load minimum restores feasibility: the bellows
             # band at the higher P_agr may force tilts away from the goal, so it is not
             # judged by the merit.
