@@ -3,7 +3,7 @@
 Variables ``x = [dq (2N: alpha_x, alpha_y per module), ds (N: P_agr per module)]``.
 
 Cost ``1/2 x^T P x + g^T x`` with ``P = [[H, 0], [0, diag(h_s)]]``: ``H`` is the dense tilt
-block (task Hessian, damping, posture), ``h_s`` the stiffness preference. ``P`` is stored
+block (task Hessian, damping, posture), ``h_s`` the cost of a stiffness step. ``P`` is stored
 as its upper triangle in CSC with the pattern built explicitly (every entry of the tilt
 block's upper triangle, the stiffness diagonal), so ``update(Px=...)`` never meets a
 changed pattern even where a value happens to be zero.
@@ -17,6 +17,12 @@ Constraints ``l <= A x <= u``:
 
 Each column of ``A`` has exactly four entries (its identity row, then three pressure rows),
 so ``Ax`` is an ``(3N, 4)`` array in column order.
+
+Solving (:meth:`ResolverQP.solve`): when the unconstrained minimiser satisfies every row it
+is the solution and OSQP is skipped; otherwise OSQP runs at a loose tolerance, the active
+set its duals show is solved exactly (KKT) and checked, and only if that fails does OSQP
+continue at the tight fallback tolerance. Every OSQP status is checked; infeasible,
+non-convex or unsolved outcomes are reported as not ``ok`` and their step is discarded.
 """
 
 from __future__ import annotations
