@@ -264,7 +264,7 @@ class ChainConfig(BaseModel):
         payload: Tip payload.
         viewer: MeshCat options.
         calibration_cache_dir: Where ``twin`` calibrations are cached (relative to the YAML
-            file); ``None`` uses the calibration's default.
+            file); ``None`` uses :func:`cascade.model.default_cache_dir`.
         source: The YAML file this came from (``None`` for built-in configs).
     """
 

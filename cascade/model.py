@@ -18,6 +18,7 @@ Example::
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -119,10 +120,19 @@ def _twin_model(profile: ModuleProfile, cache_dir: Path | None) -> FeedForwardMo
     return calibrate_twin_model(profile, step_bar=0.2, cache_dir=cache_dir)
 
 
+def default_cache_dir() -> Path:
+    """Where ``twin`` calibrations are cached by default.
+
+    ``$XDG_CACHE_HOME/pneutrunk-cascade/feedforward`` (``~/.cache`` when unset).
+    """
+    root = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(root) / "pneutrunk-cascade" / "feedforward"
+
+
 def _load_models(config: ChainConfig,
                  profiles: list[ModuleProfile]) -> tuple[FeedForwardModel, ...]:
     cache: dict[tuple[str, str], FeedForwardModel] = {}
-    cache_dir = None
+    cache_dir = default_cache_dir()
     if config.calibration_cache_dir is not None:
         base = Path(config.source).resolve().parent if config.source else Path.cwd()
         cache_dir = base / config.calibration_cache_dir

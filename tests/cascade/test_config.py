@@ -120,8 +120,8 @@ def test_programmatic_config_validates_too():
         ChainConfig(name="c")
 
 
-def test_twin_models_come_from_the_calibration(monkeypatch):
-    """``twin`` calls ``modules.calibration.calibrate_twin_model`` once per profile."""
+def test_twin_models_come_from_the_calibration(monkeypatch, tmp_path):
+    """``twin`` calls ``modules.calibration.calibrate_twin_model`` once per profile, cached."""
     import types
 
     from cascade.model import build_chain
@@ -135,10 +135,15 @@ def test_twin_models_come_from_the_calibration(monkeypatch):
 
     monkeypatch.setitem(sys.modules, "modules.calibration",
                         types.SimpleNamespace(calibrate_twin_model=fake))
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     chain = build_chain(parse_config("name: c\nmodule_count: 3\n"
                                      "module_defaults: {feedforward: twin}\n"))
-    assert calls == [("pneutrunk", 0.2, None)]
+    assert calls == [("pneutrunk", 0.2, tmp_path / "pneutrunk-cascade" / "feedforward")]
     assert chain.module_count == 3
+    (tmp_path / "c.yaml").write_text("name: c\nmodule_count: 1\ncalibration_cache_dir: ff\n"
+                                     "module_defaults: {feedforward: twin}\n")
+    build_chain(load_config(tmp_path / "c.yaml"))
+    assert calls[-1][2] == tmp_path / "ff"
 
 
 def test_twin_models_without_calibration_give_a_clear_error(monkeypatch):
