@@ -133,6 +133,7 @@ class ResolverQP:
                            warm_starting=True, adaptive_rho=True, check_termination=5,
                            rho=0.1)
         self._rho0 = 0.1
+        self._matrices_changed = True
         self.solves = 0
         self.unconstrained_steps = 0
         self.refined = 0
@@ -153,6 +154,7 @@ class ResolverQP:
             tilt_gradient: ``(2N,)`` linear term of the tilt steps.
         """
         self._hess = tilt_hessian
+        self._matrices_changed = True
         self._px[:self._p_nnz_tilt] = tilt_hessian[self._tri_rows, self._tri_cols]
         self._p_dense[:self.nt, :self.nt] = tilt_hessian
         self._p_dense[self._s_diag, self._s_diag] = stiffness_curvature
@@ -173,6 +175,7 @@ class ResolverQP:
         """
         d, add = assemble_cost(np.ascontiguousarray(jacobian), weights, error, tilts, mu, reg,
                                w_post2, c_s, self._px, self._p_dense, self.g)
+        self._matrices_changed = True
         self._hess = self._p_dense[:self.nt, :self.nt]
         return d, add
 
@@ -192,6 +195,7 @@ class ResolverQP:
         """
         self._ax[:self.nt, 1:] = np.swapaxes(dp_dtilt, 1, 2).reshape(self.nt, 3)
         self._ax[self.nt:, 1:] = dp_ds
+        self._matrices_changed = True
 
     def reset_warm_start(self) -> None:
         """Start the next solve from zero primal and dual iterates and the initial ``rho``.
@@ -262,12 +266,15 @@ class ResolverQP:
             # the Python wrapper's per-call copies, clipping and result namespaces (about
             # half of a warm solve's time on this problem size).
             ext.update_data_vec(q=self.g, l=self.l, u=self.u)
-            ext.update_data_mat(P_x=self._px, P_i=None, A_x=self._ax_flat, A_i=None)
+            if self._matrices_changed:   # a new P or A means a new KKT factorisation
+                ext.update_data_mat(P_x=self._px, P_i=None, A_x=self._ax_flat, A_i=None)
+                self._matrices_changed = False
             ext.solve()
             info = ext.info
             out = (info.status_val, info.status, ext.solution.x, ext.solution.y, info.iter)
         else:  # pragma: no cover - other osqp builds
             self._solver.update(q=self.g, l=self.l, u=self.u, Px=self._px, Ax=self._ax_flat)
+            self._matrices_changed = False
             result = self._solver.solve(raise_error=False)
             out = (result.info.status_val, result.info.status, result.x, result.y,
                    result.info.iter)
