@@ -311,3 +311,16 @@ def test_module_docstring_example_runs():
     exec(code, namespace)  # noqa: S102 - our own documented example
     assert namespace["result"].status == "reached"
     assert namespace["result"].position_error_mm <= MAX_POSITION_MM
+
+
+def test_goals_for_other_frames(resolver_for):
+    r = resolver_for(3)
+    tilts = np.radians([[4.0, -3.0], [2.0, 5.0], [0.0, 0.0]])
+    mid = r.chain.model.top_poses(tilts)[1]
+    res = r.solve(PositionGoal(tuple(mid.translation), frame="m2_top"))
+    assert res.status == "reached" and res.position_error_mm <= MAX_POSITION_MM
+    assert res.tilts_rad[2] == pytest.approx([0.0, 0.0], abs=1e-6)   # nothing asks it to move
+    from cascade.model import FrameNotFoundError
+
+    with pytest.raises(FrameNotFoundError):
+        r.solve(PositionGoal((0.0, 0.0, 0.3), frame="gripper"))
