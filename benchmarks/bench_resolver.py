@@ -17,8 +17,10 @@ def main() -> None:
     parser.add_argument("--goals", type=int, default=40)
     parser.add_argument("--sizes", type=int, nargs="+", default=[3, 10, 20])
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--order", choices=("blocks", "interleaved"), default="blocks")
     args = parser.parse_args()
-    print(json.dumps({"resolver": run(args.sizes, args.goals, args.seed)}, indent=2))
+    rows = run(args.sizes, args.goals, args.seed, order=args.order)
+    print(json.dumps({"resolver": rows}, indent=2))
 
 
 if __name__ == "__main__":

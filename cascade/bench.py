@@ -11,7 +11,9 @@ configuration by
   calibrated tilt ranges: tilt limits only, Pink has no pressure model), iterated with full
   steps (``dt = 1``) until the same tolerance as ours is met,
 
-in the same process, interleaved goal by goal so machine noise hits both alike. Figures:
+in the same process (by default each solver solves all goals as a block, twice, in swapped
+order, keeping each goal's faster run; ``order="interleaved"`` alternates goal by goal).
+Figures:
 median and p95 wall time per goal [ms], median CPU time of the process per goal [ms] (less
 sensitive to other load on the machine), worst position error [mm], converged fraction.
 
@@ -150,8 +152,20 @@ def _goals(resolver: Resolver, count: int, seed: int) -> list[pin.SE3]:
     return out
 
 
-def bench_size(n: int, goals: int = 40, seed: int = 0, warmup: int = 3) -> ResolverBenchRow:
-    """Benchmark one chain size (same goals for both solvers, interleaved)."""
+def bench_size(n: int, goals: int = 40, seed: int = 0, warmup: int = 3,
+               order: str = "blocks") -> ResolverBenchRow:
+    """Benchmark one chain size (the same goals for both solvers, in the same process).
+
+    Args:
+        n: Module count.
+        goals: Timed goals.
+        seed: Seed of the random goals.
+        warmup: Untimed goals first (compilation, caches).
+        order: ``"blocks"``: each solver solves every goal in turn, twice, in swapped
+            order, and each goal keeps its faster run (same for both solvers);
+            ``"interleaved"``: goal by goal, alternating solvers (each pollutes the other's
+            caches; about 20-40 % slower for ours, 10 % for Pink, measured).
+    """
     chain = build_chain(ChainConfig(name=f"bench_{n}", module_count=n))
     resolver = Resolver(chain)
     cfg = chain.config.resolver
@@ -159,19 +173,40 @@ def bench_size(n: int, goals: int = 40, seed: int = 0, warmup: int = 3) -> Resol
     pink = PinkIK(chain, cfg.weights.position_per_m, cfg.weights.orientation_per_rad, tol_p,
                   tol_o, PINK_EPS)
     targets = _goals(resolver, goals + warmup, seed)
-    ours, theirs = [], []
-    for i, target in enumerate(targets):
+
+    def run_ours(target: pin.SE3) -> tuple:
         t0, c0 = time.perf_counter(), time.process_time()
         res = resolver.solve(PoseGoal.from_se3(target))
         t1, c1 = time.perf_counter(), time.process_time()
-        pink_res = pink.solve(target)
-        t2, c2 = time.perf_counter(), time.process_time()
-        if i >= warmup:
-            ours.append((t1 - t0, res.position_error_m, res.orientation_error_rad or 0.0,
-                         res.status != "unreachable", res.iterations, c1 - c0))
-            theirs.append((t2 - t1, pink_res[0], pink_res[1],
-                           pink_res[0] <= tol_p and pink_res[1] <= tol_o, pink_res[2],
-                           c2 - c1))
+        return (t1 - t0, res.position_error_m, res.orientation_error_rad or 0.0,
+                res.status != "unreachable", res.iterations, c1 - c0)
+
+    def run_pink(target: pin.SE3) -> tuple:
+        t0, c0 = time.perf_counter(), time.process_time()
+        err_p, err_o, iterations = pink.solve(target)
+        t1, c1 = time.perf_counter(), time.process_time()
+        return (t1 - t0, err_p, err_o, err_p <= tol_p and err_o <= tol_o, iterations, c1 - c0)
+
+    for target in targets[:warmup]:
+        run_ours(target)
+        run_pink(target)
+    timed = targets[warmup:]
+    if order == "interleaved":
+        ours, theirs = [], []
+        for target in timed:
+            ours.append(run_ours(target))
+            theirs.append(run_pink(target))
+    elif order == "blocks":
+        # Each solver runs all goals in a block (its own caches warm, as in a loop that only
+        # runs it); two rounds in swapped order spread drifts of the machine over both.
+        first_ours = [run_ours(t) for t in timed]
+        first_pink = [run_pink(t) for t in timed]
+        second_pink = [run_pink(t) for t in timed]
+        second_ours = [run_ours(t) for t in timed]
+        ours = [min(x, y) for x, y in zip(first_ours, second_ours, strict=True)]
+        theirs = [min(x, y) for x, y in zip(first_pink, second_pink, strict=True)]
+    else:
+        raise ValueError(f"order must be 'blocks' or 'interleaved', got {order!r}")
     a, b = np.array(ours, dtype=float), np.array(theirs, dtype=float)
     ms_a, ms_b = a[:, 0] * 1e3, b[:, 0] * 1e3
     return ResolverBenchRow(
@@ -191,11 +226,12 @@ def bench_size(n: int, goals: int = 40, seed: int = 0, warmup: int = 3) -> Resol
 
 
 def run(sizes: Sequence[int] = (3, 10, 20), goals: int = 40, seed: int = 0,
-        progress: Callable[[int, int], None] | None = None) -> list[dict]:
+        progress: Callable[[int, int], None] | None = None,
+        order: str = "blocks") -> list[dict]:
     """Benchmark every size; rows as dictionaries (JSON-ready)."""
     rows = []
     for i, n in enumerate(sizes):
-        rows.append(asdict(bench_size(n, goals, seed)))
+        rows.append(asdict(bench_size(n, goals, seed, order=order)))
         if progress is not None:
             progress(i + 1, len(sizes))
     return rows

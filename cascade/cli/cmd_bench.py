@@ -16,6 +16,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="chain sizes (module counts)")
     parser.add_argument("--goals", type=int, default=40, help="goals per size")
     parser.add_argument("--seed", type=int, default=0, help="seed of the random goals")
+    parser.add_argument("--order", choices=("blocks", "interleaved"), default="blocks",
+                        help="time each solver on all goals in blocks (twice, swapped order, "
+                             "faster run per goal) or alternate goal by goal")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(func=run_bench)
 
@@ -36,7 +39,7 @@ def run_bench(args: argparse.Namespace) -> int:
         bar.n = done
         bar.refresh()
 
-    rows = run(args.sizes, args.goals, args.seed, progress=progress)
+    rows = run(args.sizes, args.goals, args.seed, progress=progress, order=args.order)
     bar.close()
     if args.json:
         print_json({"resolver": rows})
