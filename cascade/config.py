@@ -198,9 +198,9 @@ class ResolverConfig(BaseModel):
         restart_below_mm: Only restart when the stalled position residual is below this
             [mm]; farther goals are taken as unreachable at once.
         restart_below_deg: ... and the orientation residual below this [deg].
-        restart_spread: Restart points are drawn uniformly from this fraction of every tilt
-            range on odd restarts and from the whole range on even ones (deterministically:
-            the same goal gives the same result) [1].
+        restart_spread: Restart points cycle through a uniform draw from this fraction of
+            every tilt range, one from the whole range and a corner of the range
+            (deterministically: the same goal gives the same result) [1].
     """
 
     model_config = _STRICT

@@ -363,11 +363,14 @@ class Resolver:
                                  pos_err, ori_err, s_lo)
                 restarts += 1
                 # Restart from a deterministic random point of the tilt box (kicks around
-                # the minimum fall back into it), alternating the inner part and the whole.
+                # the minimum fall back into it): the inner part, the whole, a corner.
                 u = np.random.default_rng(restarts).uniform(-1.0, 1.0, it.tilts.shape)
                 mid, half = 0.5 * (self._tilt_hi + self._tilt_lo), 0.5 * (self._tilt_hi -
                                                                          self._tilt_lo)
-                spread = self._restart_spread if restarts % 2 else 1.0
+                if restarts % 3 == 0:       # a corner of the box: limit-bound solutions
+                    u, spread = np.sign(u), 0.9
+                else:
+                    spread = self._restart_spread if restarts % 3 == 1 else 1.0
                 it = self._start(mid + spread * half * u, it.stiffness)
                 lm, prev, stalls, run_best = LevenbergMarquardt(self._damping), None, 0, math.inf
                 s_floor = self._s_lo
