@@ -43,7 +43,15 @@ def test_module_list_entries_override_defaults():
     assert [m.stiffness_bar for m in cfg.modules] == [12.0, 11.0, 10.0, 9.0, 9.0, 9.0]
     assert cfg.modules[5].tilt_limits_x_deg == (-8.0, 8.0)
     assert cfg.modules[0].tilt_limits_x_deg is None
+    assert cfg.payload.mass_kg == 0.0  # see the example's comment
+    assert cfg.tool_offset_m == pytest.approx((0.0, 0.0, 0.04))
+
+
+def test_payload_is_parsed():
+    cfg = parse_config("name: c\nmodule_count: 2\n"
+                       "payload: {mass_kg: 0.3, offset_m: [0.0, 0.0, 0.02]}\n")
     assert cfg.payload.mass_kg == pytest.approx(0.3)
+    assert cfg.payload.offset_m == pytest.approx((0.0, 0.0, 0.02))
 
 
 def test_module_count_copies_defaults():
