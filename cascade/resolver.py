@@ -52,7 +52,7 @@ from cascade.goals import _POSITION_ROWS, ErrorTerm, Goal, GoalError, PositionGo
 from cascade.model import Chain
 from cascade.resolver_damping import LevenbergMarquardt
 from cascade.resolver_feedforward import StackedFeedForward
-from cascade.resolver_kernels import band_violation, fill_bounds
+from cascade.resolver_kernels import candidate, fill_bounds, load_floor, toward_preference
 from cascade.resolver_load import LoadRule
 from cascade.resolver_problem import QPSettings, ResolverQP
 from cascade.resolver_result import STATUSES, ModuleTarget, ResolverResult, Status
@@ -258,22 +258,10 @@ class Resolver:
         Per module (its pressures depend on its own tilt and ``P_agr`` only) the largest
         fraction of the way in ``1, 1/2, ..., 1/64`` whose pressures stay in the band.
         """
-        gap = target - stiffness
-        if float(np.max(np.abs(gap))) <= 1e-12:
-            return stiffness
-        out = stiffness.copy()
-        todo = np.abs(gap) > 1e-12
-        frac = 1.0
-        for _ in range(7):
-            if not todo.any():
-                break
-            trial = np.where(todo, stiffness + frac * (target - stiffness), out)
-            ok = np.all(self._pressure_violation(self.ff.pressures(tilts, trial)) <= 0.0,
-                        axis=1)
-            move = todo & ok
-            out[move] = trial[move]
-            todo &= ~ok
-            frac *= 0.5
+        out = np.empty(self.module_count)
+        ff = self.ff
+        toward_preference(tilts, stiffness, target, ff.coefficients, ff.centre_bar,
+                          ff.half_span_bar, self._p_lo, self._p_hi, out)
         return out
 
     # -- the solve ----------------------------------------------------------------------------
@@ -342,12 +330,12 @@ class Resolver:
                 stalls += 1
             # The load minimum only ratchets up within a run: the problem stops changing
             # once the load is carried, and the final P_agr covers the final tilts' minimum.
-            s_lo = np.maximum(s_floor, np.minimum(self.load.minimum_bar(it.tilts, q),
-                                                  self._s_hi))
+            s_lo = np.empty(n)      # a new array: _Best and the next floor keep this one
+            load_ok = load_floor(self.load.minimum_bar(it.tilts, q), s_floor, self._s_hi,
+                                 it.stiffness, _LOAD_TOL_BAR, s_lo)
             s_floor = s_lo
             pos_err, ori_err = term.position_error_m, term.orientation_error_rad
             met = pos_err <= self._tol_pos and (ori_err is None or ori_err <= self._tol_ori)
-            load_ok = bool(np.all(it.stiffness >= s_lo - _LOAD_TOL_BAR))
             stuck = (load_ok and stalls >= 4) or lm.exhausted
             if (load_ok and met) or iterations >= max_iter or stuck:
                 near = (pos_err <= self._restart_below_m and (
@@ -411,14 +399,14 @@ class Resolver:
             The next feasible iterate and the merit decrease the linear model predicts for
             it, or ``None`` if the QP was not solved.
         """
-        n, nt, qp = self.module_count, 2 * self.module_count, self.qp
-        ev = self.ff.evaluate(it.tilts, it.stiffness)
+        n, nt, qp, ff = self.module_count, 2 * self.module_count, self.qp, self.ff
+        p_now, dp_dtilt, dp_ds = ff.linearise(it.tilts, it.stiffness)
         t = it.tilts.reshape(-1)
         _, add = qp.assemble_cost(term.jacobian, w, term.error, t, mu, self._reg,
                                   self._w_post2, self._c_s)
         g_t = qp.g[:nt].copy()
-        qp.set_pressure_rows(ev.dp_dtilt_bar_per_rad, ev.dp_dagr)
-        p_now = ev.pressures_bar.reshape(-1)
+        qp.set_pressure_rows(dp_dtilt, dp_ds)
+        p_now = p_now.reshape(-1)
         margin = np.zeros(3 * n)
         viol = np.empty((n, 3))
         cand = None
@@ -429,11 +417,12 @@ class Resolver:
             sol = qp.solve()
             if not sol.ok:
                 return None
-            cand = _Iterate(np.minimum(np.maximum(it.tilts + sol.dq, self._tilt_lo),
-                                       self._tilt_hi),
-                            np.minimum(np.maximum(it.stiffness + sol.ds, s_lo), self._s_hi))
-            if band_violation(self.ff.pressures(cand.tilts, cand.stiffness), self._p_lo,
-                              self._p_hi, viol) <= 0.0:
+            cand = _Iterate(np.empty((n, 2)), np.empty(n))
+            # Clip into the boxes and check every pressure against the model in one pass.
+            if candidate(it.tilts, sol.dq, self._tilt_lo, self._tilt_hi, it.stiffness,
+                         sol.ds, s_lo, self._s_hi, ff.coefficients, ff.centre_bar,
+                         ff.half_span_bar, self._p_lo, self._p_hi, cand.tilts,
+                         cand.stiffness, viol) <= 0.0:
                 break
             if attempt < 3:
                 # The linearisation let these pressures slip out: tighten their rows.

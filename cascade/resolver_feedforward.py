@@ -60,6 +60,18 @@ class StackedFeedForward:
                     np.ascontiguousarray(p_agr_bar, dtype=float), False, out, self._dt, self._ds)
         return out
 
+    def linearise(self, tilts_rad: np.ndarray, p_agr_bar: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`evaluate` into buffers reused by the next call (the resolver's inner loop).
+
+        Returns:
+            ``(pressures (N, 3), dP/dtilt (N, 3, 2), dP/dP_agr (N, 3))``, overwritten by the
+            next call: copy what must outlive it.
+        """
+        ff_evaluate(self.coefficients, self.centre_bar, self.half_span_bar, tilts_rad,
+                    p_agr_bar, True, self._p, self._dt, self._ds)
+        return self._p, self._dt, self._ds
+
     def evaluate(self, tilts_rad: np.ndarray, p_agr_bar: np.ndarray) -> StackedPressures:
         """Pressures and their analytic derivatives at tilts ``(N, 2)`` and ``P_agr (N,)``."""
         n = self.module_count

@@ -252,7 +252,7 @@ def tilt_step_feasible(dq, ax, lower, upper, n):  # pragma: no cover - compiled
     """
     nt = 2 * n
     for j in range(nt):
-        if dq[j] < lower[j] or dq[j] > upper[j]:
+        if not (lower[j] <= dq[j] <= upper[j]):   # NaN (a singular solve) fails too
             return False
     for k in range(n):
         if lower[nt + k] > 0.0 or upper[nt + k] < 0.0:
@@ -263,6 +263,194 @@ def tilt_step_feasible(dq, ax, lower, upper, n):  # pragma: no cover - compiled
             if dp < lower[r] or dp > upper[r]:
                 return False
     return True
+
+
+@njit(cache=True)
+def _pressure(coeffs, centre, half, m, b, tx, ty, p_agr):  # pragma: no cover - compiled
+    """Pressure of bellows ``b`` of module ``m`` (the arithmetic of :func:`ff_evaluate`)."""
+    ax = tx * _DEG
+    ay = ty * _DEG
+    s = (p_agr - centre[m]) / half[m]
+    c0 = _surface_row(coeffs, m, b, 0, s, half[m], False)
+    c1 = _surface_row(coeffs, m, b, 1, s, half[m], False)
+    c2 = _surface_row(coeffs, m, b, 2, s, half[m], False)
+    c3 = _surface_row(coeffs, m, b, 3, s, half[m], False)
+    c4 = _surface_row(coeffs, m, b, 4, s, half[m], False)
+    c5 = _surface_row(coeffs, m, b, 5, s, half[m], False)
+    return c0 + c1 * ax + c2 * ay + c3 * ax * ax + c4 * ax * ay + c5 * ay * ay
+
+
+@njit(cache=True)
+def _np_max(a, b):  # pragma: no cover - compiled
+    """``np.maximum`` of two floats (NaN propagates), so fused kernels match NumPy."""
+    if a != a:
+        return a
+    if b != b:
+        return b
+    return a if a >= b else b
+
+
+@njit(cache=True)
+def _np_min(a, b):  # pragma: no cover - compiled
+    """``np.minimum`` of two floats (NaN propagates)."""
+    if a != a:
+        return a
+    if b != b:
+        return b
+    return a if a <= b else b
+
+
+@njit(cache=True)
+def candidate(tilts, dq, tilt_lo, tilt_hi, s, ds, s_lo, s_hi, coeffs, centre, half, p_lo,
+              p_hi, tilts_out, s_out, viol):  # pragma: no cover - compiled
+    """A QP step clipped into the boxes, and its bellows band check, in one pass.
+
+    ``tilts_out = min(max(tilts + dq, tilt_lo), tilt_hi)``, ``s_out`` likewise in
+    ``[s_lo, s_hi]``; the feed-forward pressures there are checked against the band as
+    :func:`band_violation` does.
+
+    Args:
+        tilts: ``(N, 2)`` current tilts [rad].
+        dq: ``(N, 2)`` tilt step [rad].
+        tilt_lo: ``(N, 2)`` lower tilt limits [rad].
+        tilt_hi: ``(N, 2)`` upper tilt limits [rad].
+        s: ``(N,)`` current ``P_agr`` [bar].
+        ds: ``(N,)`` ``P_agr`` step [bar].
+        s_lo: ``(N,)`` lower ``P_agr`` bounds [bar].
+        s_hi: ``(N,)`` upper ``P_agr`` bounds [bar].
+        coeffs: ``(N, 3, 6, 8)`` feed-forward coefficients (see :func:`ff_evaluate`).
+        centre: ``(N,)`` normalisation centres [bar].
+        half: ``(N,)`` normalisation half spans [bar].
+        p_lo: ``(N, 3)`` lowest pressures [bar].
+        p_hi: ``(N, 3)`` highest pressures [bar].
+        tilts_out: ``(N, 2)`` the clipped tilts [rad].
+        s_out: ``(N,)`` the clipped ``P_agr`` [bar].
+        viol: ``(N, 3)`` excursions beyond the band (``<= 0`` inside) [bar].
+
+    Returns:
+        The largest excursion.
+    """
+    worst = -math.inf
+    for k in range(s.shape[0]):
+        tx = _np_min(_np_max(tilts[k, 0] + dq[k, 0], tilt_lo[k, 0]), tilt_hi[k, 0])
+        ty = _np_min(_np_max(tilts[k, 1] + dq[k, 1], tilt_lo[k, 1]), tilt_hi[k, 1])
+        sk = _np_min(_np_max(s[k] + ds[k], s_lo[k]), s_hi[k])
+        tilts_out[k, 0] = tx
+        tilts_out[k, 1] = ty
+        s_out[k] = sk
+        for b in range(3):
+            p = _pressure(coeffs, centre, half, k, b, tx, ty, sk)
+            v = max(p - p_hi[k, b], p_lo[k, b] - p)
+            viol[k, b] = v
+            worst = max(worst, v)
+    return worst
+
+
+@njit(cache=True)
+def toward_preference(tilts, stiffness, target, coeffs, centre, half, p_lo, p_hi,
+                      out):  # pragma: no cover - compiled
+    """Move every ``P_agr`` towards ``target`` as far as the bellows band allows.
+
+    Per module (its pressures depend on its own tilt and ``P_agr`` only) the largest
+    fraction of the way in ``1, 1/2, ..., 1/64`` whose pressures stay in the band; a module
+    within ``1e-12`` bar of its target, or with no such fraction, keeps its ``P_agr``.
+
+    Args:
+        tilts: ``(N, 2)`` tilts [rad].
+        stiffness: ``(N,)`` current ``P_agr`` [bar].
+        target: ``(N,)`` wanted ``P_agr`` [bar].
+        coeffs: ``(N, 3, 6, 8)`` feed-forward coefficients (see :func:`ff_evaluate`).
+        centre: ``(N,)`` normalisation centres [bar].
+        half: ``(N,)`` normalisation half spans [bar].
+        p_lo: ``(N, 3)`` lowest pressures [bar].
+        p_hi: ``(N, 3)`` highest pressures [bar].
+        out: ``(N,)`` the moved ``P_agr`` [bar].
+    """
+    for k in range(stiffness.shape[0]):
+        out[k] = stiffness[k]
+        if not abs(target[k] - stiffness[k]) > 1e-12:
+            continue
+        frac = 1.0
+        for _ in range(7):
+            trial = stiffness[k] + frac * (target[k] - stiffness[k])
+            ok = True
+            for b in range(3):
+                p = _pressure(coeffs, centre, half, k, b, tilts[k, 0], tilts[k, 1], trial)
+                if not max(p - p_hi[k, b], p_lo[k, b] - p) <= 0.0:
+                    ok = False
+                    break
+            if ok:
+                out[k] = trial
+                break
+            frac *= 0.5
+
+
+@njit(cache=True)
+def load_floor(minimum, floor, s_hi, stiffness, tol, s_lo_out):  # pragma: no cover
+    """The iterate's ``P_agr`` floor ``max(floor, min(minimum, s_hi))`` and whether it holds.
+
+    Args:
+        minimum: ``(N,)`` load minimum at the iterate [bar] (``inf``: not carried).
+        floor: ``(N,)`` the floor so far (it only ratchets up) [bar].
+        s_hi: ``(N,)`` upper ``P_agr`` bounds [bar].
+        stiffness: ``(N,)`` the iterate's ``P_agr`` [bar].
+        tol: Tolerance of the load check [bar].
+        s_lo_out: ``(N,)`` the new floor [bar].
+
+    Returns:
+        Whether every ``stiffness >= floor - tol``.
+    """
+    ok = True
+    for k in range(minimum.shape[0]):
+        v = _np_max(floor[k], _np_min(minimum[k], s_hi[k]))
+        s_lo_out[k] = v
+        if not stiffness[k] >= v - tol:
+            ok = False
+    return ok
+
+
+@njit(cache=True)
+def pressure_rows(dt, ds, ax):  # pragma: no cover - compiled
+    """Write the linearised pressure rows into the constraint values ``ax`` ``(3N, 4)``.
+
+    Args:
+        dt: ``(N, 3, 2)`` pressure derivatives per tilt [bar/rad].
+        ds: ``(N, 3)`` pressure derivatives per ``P_agr`` [1].
+        ax: ``(3N, 4)`` constraint values in column order (see :func:`tilt_step_feasible`).
+    """
+    n = ds.shape[0]
+    for k in range(n):
+        for b in range(3):
+            ax[2 * k, 1 + b] = dt[k, b, 0]
+            ax[2 * k + 1, 1 + b] = dt[k, b, 1]
+            ax[2 * n + k, 1 + b] = ds[k, b]
+
+
+@njit(cache=True)
+def load_minimum(table, prm, top, base, tilts, tau_full, index, grid, max_sag, sag_out,
+                 out):  # pragma: no cover - compiled
+    """:func:`gravity_sag` and :func:`minimum_level` in one call.
+
+    Args:
+        table: ``(N, G, 3, 6)`` surface coefficients per level (:func:`surface_table`).
+        prm: ``(N, C)`` packed module parameters.
+        top: ``(N, 3, 3)`` top attachment points [m].
+        base: ``(N, 3, 3)`` base attachment points [m].
+        tilts: ``(N, 2)`` current tilts [rad].
+        tau_full: ``(nv,)`` generalised gravity of the chain [N m].
+        index: ``(N, 2)`` velocity index of each module's ``(alpha_x, alpha_y)``.
+        grid: ``(N, G)`` increasing levels [bar].
+        max_sag: Allowed sag [rad].
+        sag_out: ``(N, G)`` sag angles [rad].
+        out: ``(N,)`` smallest level within ``max_sag`` [bar].
+    """
+    n = tilts.shape[0]
+    tau = np.empty((n, 2))
+    for k in range(n):
+        tau[k, 0] = tau_full[index[k, 0]]
+        tau[k, 1] = tau_full[index[k, 1]]
+    gravity_sag(table, prm, top, base, tilts, tau, sag_out)
+    minimum_level(sag_out, grid, max_sag, out)
 
 
 @njit(cache=True)

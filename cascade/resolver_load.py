@@ -22,7 +22,7 @@ import pinocchio as pin
 
 from cascade.model import Chain
 from cascade.resolver_feedforward import StackedFeedForward
-from cascade.resolver_kernels import gravity_sag, minimum_level, surface_table
+from cascade.resolver_kernels import gravity_sag, load_minimum, surface_table
 from modules.kernels import pack_parameters
 
 
@@ -40,7 +40,7 @@ class LoadRule:
                  grid_size: int = 24) -> None:
         self._model = chain.model.model
         self._data = self._model.createData()
-        self._index = chain.model.tilt_q_index
+        self._index = np.ascontiguousarray(chain.model.tilt_q_index, dtype=np.int64)
         self.max_sag_rad = float(max_sag_rad)
         self._prm, self._top, self._base = pack_parameters(chain.profiles)
         lo, hi = chain.p_agr_range_bar[:, 0], chain.p_agr_range_bar[:, 1]
@@ -68,7 +68,11 @@ class LoadRule:
 
         ``inf`` marks a module whose load the model's whole range cannot carry.
         """
-        sag = self.sag_rad(tilts_rad, q)
-        out = np.empty(sag.shape[0])
-        minimum_level(sag, self.grid_bar, self.max_sag_rad, out)
+        out = np.empty(self.grid_bar.shape[0])
+        # One compiled call for the sag scan and the level search (this runs at every
+        # resolver iterate).
+        load_minimum(self._table, self._prm, self._top, self._base,
+                     np.ascontiguousarray(tilts_rad, dtype=float),
+                     pin.computeGeneralizedGravity(self._model, self._data, q), self._index,
+                     self.grid_bar, self.max_sag_rad, self._sag, out)
         return out

@@ -33,7 +33,19 @@ import numpy as np
 import osqp
 from scipy import sparse
 
-from cascade.resolver_kernels import assemble_cost, refine_active_set, tilt_step_feasible
+from cascade.resolver_kernels import (
+    assemble_cost,
+    pressure_rows,
+    refine_active_set,
+    tilt_step_feasible,
+)
+
+try:
+    # The gufunc behind ``np.linalg.solve`` (the same LAPACK call, the same result): the
+    # public wrapper's checks and error-state context cost more than the 20 x 20 solve.
+    from numpy.linalg._umath_linalg import solve1 as _solve1
+except ImportError:  # pragma: no cover - other NumPy builds
+    _solve1 = None
 
 SOLVED = osqp.SolverStatus.OSQP_SOLVED
 SOLVED_INACCURATE = osqp.SolverStatus.OSQP_SOLVED_INACCURATE
@@ -41,6 +53,8 @@ SOLVED_INACCURATE = osqp.SolverStatus.OSQP_SOLVED_INACCURATE
 # against the feed-forward model itself, so an ADMM iterate stopped by the iteration cap is
 # still usable; infeasible, non-convex and unsolved outcomes are not.
 _USABLE = (SOLVED, SOLVED_INACCURATE, osqp.SolverStatus.OSQP_MAX_ITER_REACHED)
+# As plain integers: a membership test on IntEnum members goes through Enum.__eq__.
+_USABLE_VALUES = frozenset(int(s) for s in _USABLE)
 
 
 @dataclass(frozen=True)
@@ -140,6 +154,9 @@ class ResolverQP:
         self._hess = np.eye(self.nt)
         self._p_dense = np.eye(self.nx)
         self._s_diag = np.arange(self.nt, self.nx)
+        self._x0 = np.zeros(self.nx)
+        self._y0 = np.zeros(self.l.size)
+        self._dq = np.empty(self.nt)
         ext = getattr(self._solver, "_solver", None)
         self._ext = ext if all(hasattr(ext, a) for a in (
             "update_data_vec", "update_data_mat", "solve", "info", "solution")) else None
@@ -193,8 +210,8 @@ class ResolverQP:
             dp_dtilt: ``(N, 3, 2)`` pressure derivatives per tilt [bar/rad].
             dp_ds: ``(N, 3)`` pressure derivatives per ``P_agr`` [1].
         """
-        self._ax[:self.nt, 1:] = np.swapaxes(dp_dtilt, 1, 2).reshape(self.nt, 3)
-        self._ax[self.nt:, 1:] = dp_ds
+        pressure_rows(np.ascontiguousarray(dp_dtilt, dtype=float),
+                      np.ascontiguousarray(dp_ds, dtype=float), self._ax)
         self._matrices_changed = True
 
     def reset_warm_start(self) -> None:
@@ -204,7 +221,7 @@ class ResolverQP:
         stop at a poor iterate, so every goal starts from the same state (and a goal's
         result does not depend on the goals before it).
         """
-        self._solver.warm_start(x=np.zeros(self.nx), y=np.zeros(self.l.size))
+        self._solver.warm_start(x=self._x0, y=self._y0)
         if self._ext is not None:
             self._ext.update_rho(self._rho0)
         else:  # pragma: no cover - other osqp builds
@@ -213,10 +230,15 @@ class ResolverQP:
     def _unconstrained(self) -> QPSolution | None:
         """The unconstrained minimiser if it satisfies every constraint, else None."""
         n = self.module_count
-        try:
-            dq = np.linalg.solve(self._hess, -self.g[:self.nt])
-        except np.linalg.LinAlgError:  # pragma: no cover - H is positive definite
-            return None
+        if _solve1 is not None:
+            # H is positive definite (damping on the diagonal); were it singular, the NaN
+            # step fails the feasibility test below and OSQP takes over.
+            dq = _solve1(self._hess, -self.g[:self.nt], signature="dd->d")
+        else:  # pragma: no cover - other NumPy builds
+            try:
+                dq = np.linalg.solve(self._hess, -self.g[:self.nt])
+            except np.linalg.LinAlgError:
+                return None
         if not tilt_step_feasible(dq, self._ax, self.l, self.u, n):
             return None
         self.unconstrained_steps += 1
@@ -235,7 +257,7 @@ class ResolverQP:
                 return shortcut
         n = self.module_count
         status_val, status, x, y, admm = self._osqp()
-        ok = status_val in _USABLE and x is not None and bool(np.all(np.isfinite(x)))
+        ok = status_val in _USABLE_VALUES and x is not None and bool(np.isfinite(x).all())
         if ok and self.settings.refine_active_set:
             refined = self._refine(y)
             if refined is None:
@@ -245,7 +267,7 @@ class ResolverQP:
                 status_val, status, x, y, more = self._osqp()
                 self._set_eps(self.settings.eps_abs, self.settings.eps_rel)
                 admm += more
-                ok = status_val in _USABLE and x is not None and bool(np.all(np.isfinite(x)))
+                ok = status_val in _USABLE_VALUES and x is not None and bool(np.isfinite(x).all())
             else:
                 x, status = refined, f"{status}, active set refined"
                 self.refined += 1
