@@ -67,15 +67,15 @@ class BellowsParams:
     """
 
     free_length_coeffs_01mm: tuple[float, float, float, float] = (0.45, 5.6, 23.0, 1200.0)
-    free_length_scale: float = 1.85
-    effective_area_m2: float = 1.5e-3
+    free_length_scale: float = 1.0
+    effective_area_m2: float = 3.0e-3
     area_slope_m2_per_m: float = -2.0e-4
     tube_volume_m3: float = 4.0e-5
     polytropic_index: float = 1.0
-    material_stiffness_n_per_m: float = 20.0
+    material_stiffness_n_per_m: float = 9.0
     damping_n_s_per_m: float = 60.0
-    fitting_length_m: float = 0.008
-    friction_force_n: float = 2.1
+    fitting_length_m: float = 0.0
+    friction_force_n: float = 4.6
     friction_presliding_n_per_m: float = 4000.0
     creep_stiffness_n_per_m: float = 150.0
     creep_time_s: float = 4.0
@@ -120,7 +120,7 @@ class RegulatorParams:
 
     fill_time_constant_s: float = 0.06
     exhaust_time_constant_s: float = 0.25
-    fill_rate_limit_bar_per_s: float = 25.0
+    fill_rate_limit_bar_per_s: float = 15.0
     exhaust_rate_limit_bar_per_s: float = 10.0
     working_max_bar: float = 5.0
     absolute_max_bar: float = 7.0
@@ -273,7 +273,11 @@ PNEUTRUNK = ModuleProfile(
     # x -24.4 / 16.6, y -21.2 / 20): one bellows pushing against two soft ones on one side,
     # two against one on the other. The PLC's "0, 120, 240 deg" is this pattern rotated.
     bellows_angles_deg=(90.0, 210.0, 330.0),
-    bellows=BellowsParams(),
+    # In the module a bellows extends by about 62 mm over 0-5 bar, nearly linearly (a mildly
+    # concave cubic): the bench curve of eq. 4 (31 mm, convex) leaves the twin unable to reach
+    # the lab modules' tilt range at low aggregate pressure (data3.xlsx reaches +-16 deg at
+    # 3.6 bar). Fitted to Table 1's extremes; the 0 bar free length is eq. 4's 120 mm.
+    bellows=BellowsParams(free_length_coeffs_01mm=(0.7459, -11.1888, 161.616, 1200.0)),
 )
 
 _REGISTRY: dict[str, ModuleProfile] = {PNEUTRUNK.name: PNEUTRUNK}

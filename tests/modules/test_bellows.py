@@ -1,7 +1,5 @@
 """Bellows physics (eq. 4, eq. 8), the regulator lag, the sensors, and the compiled kernels."""
 
-import dataclasses
-
 import numpy as np
 import pytest
 
@@ -9,13 +7,13 @@ from modules import bellows
 from modules.chain_dynamics import BellowsForceModel
 from modules.chain_model import ChainModel
 from modules.geometry import ModuleGeometry
-from modules.profile import PNEUTRUNK, RegulatorParams, TiltSensorParams
+from modules.profile import PNEUTRUNK, BellowsParams, RegulatorParams, TiltSensorParams
 from modules.regulator import RegulatorBank
 from modules.sensors import TiltSensor
 
 
 def test_free_length_is_equation_4():
-    paper = dataclasses.replace(PNEUTRUNK.bellows, free_length_scale=1.0)
+    paper = BellowsParams()  # the class defaults are the bench bellows of eq. 4
     np.testing.assert_allclose(bellows.free_length_m(paper, [0.0, 5.0]), [0.1200, 0.151125])
 
 
@@ -62,7 +60,7 @@ def test_regulator_fills_faster_than_it_exhausts_and_clamps():
     params = RegulatorParams()
     bank = RegulatorBank([params])
     dt = 1e-3
-    for _ in range(300):
+    for _ in range(600):
         bank.step(np.full((1, 3), 9.0), dt)  # beyond the working range: clamped
     assert bank.pressure_bar.max() <= params.working_max_bar + 1e-12
     assert bank.pressure_bar.min() > 0.95 * params.working_max_bar

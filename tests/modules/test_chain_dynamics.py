@@ -108,7 +108,7 @@ def test_external_torque_tilts_the_plate(single):
     dyn = ChainDynamics(single)
     dyn.set_setpoints(np.full((1, 3), 2.0))
     dyn.reset(pressure_bar=np.full((1, 3), 2.0))
-    dyn.set_external_wrenches([ExternalWrench("m1_top", torque_nm=(2.0, 0.0, 0.0))])
+    dyn.set_external_wrenches([ExternalWrench("m1_top", torque_nm=(6.0, 0.0, 0.0))])
     dyn.run(1.0)
     assert np.degrees(dyn.tilts_rad[0, 0]) > 1.0
     with pytest.raises(InvalidInputError, match="valid"):

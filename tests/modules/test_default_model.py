@@ -46,9 +46,10 @@ def test_provenance_names_the_pipeline(shipped):
 
 def test_regenerated_validity_matches(shipped, regenerated):
     assert regenerated.validity == shipped.validity
-    # Honest validity: the twin reaches every tilt of the box only at mid stiffness.
+    # Honest validity: the twin reaches every tilt of the box only at mid stiffness (at 15 bar
+    # all bellows are at 5 bar: zero tilt only), and the paper's 9 +- 1.5 band lies inside.
     lo, hi = shipped.validity.p_agr_range_bar
-    assert 7.0 < lo < hi < 13.5
+    assert 3.6 < lo <= 7.5 and 10.5 <= hi < 13.5
 
 
 def test_regenerated_pressures_match(shipped, regenerated):
