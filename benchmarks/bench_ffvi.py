@@ -3,8 +3,11 @@
 Timed per call with ``perf_counter_ns`` over a stream of changing inputs (the sine
 reference of the paper's Table 6 and a noisy measurement lagging it), so no cache hides the
 work. Peers: the bare feed-forward model evaluation (the floor: FFvI must evaluate it each
-step), the FF-only configuration, the PID baseline, and FFvI at an unreachable stiffness
-request (the stiffness governor's slow path: a 151-level search per new reference).
+step), the FF-only configuration, the PID baseline, FFvI with the chain runtime's replaced
+feed-forward evaluator (``cascade.load_compensation.CompensatedFeedForward``: the
+controller calls it instead of evaluating the model in its compiled step), and FFvI at an
+unreachable stiffness request (the stiffness governor's slow path: a 151-level search per
+new reference).
 
 Run: ``python benchmarks/bench_ffvi.py [--steps 20000] [--json]``. Prints median and p99
 per call [us] and each one's ratio to the bare model evaluation.
@@ -54,11 +57,17 @@ def bench(steps: int, seed: int = 0) -> dict:
     ff_only = FFvIController.feedforward_only(model, PNEUTRUNK, 9.0)
     pid = PIDController(PNEUTRUNK, 9.0)
     governed = FFvIController(model, PNEUTRUNK, 15.0)
+    compensated = FFvIController(model, PNEUTRUNK, 9.0)
+    from cascade.load_compensation import CompensatedFeedForward
+
+    compensated.feedforward = CompensatedFeedForward(compensated.feedforward)
     results = {
         "ff_model_eval": _time(lambda r, m: model.pressures_bar(r[0], r[1], 9.0), ref, meas),
         "ffvi_update": _time(lambda r, m: ffvi.update(r, m, 0.01), ref, meas),
         "ff_only_update": _time(lambda r, m: ff_only.update(r, m, 0.01), ref, meas),
         "pid_update": _time(lambda r, m: pid.update(r, m, 0.01), ref, meas),
+        "ffvi_update_compensated_ff": _time(lambda r, m: compensated.update(r, m, 0.01), ref,
+                                            meas),
         "ffvi_update_governed": _time(lambda r, m: governed.update(r, m, 0.01), ref, meas),
     }
     floor = results["ff_model_eval"]["median_us"]

@@ -14,6 +14,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from modules.controllers.ffvi_kernel import feedforward_surface
 from modules.errors import InvalidInputError
 from modules.feedforward import FeedForwardModel
 from modules.geometry import ModuleGeometry
@@ -131,19 +132,31 @@ class FeedForward:
         self._level: float | None = None
         self._surface = np.zeros((3, 6))
 
+    def surface_at(self, level_bar: float) -> np.ndarray:
+        """Surface coefficients ``(3, 6)`` at a calibrated level ``P_agr`` [bar] (cached).
+
+        The coefficients depend on ``P_agr`` only, which changes only during stiffness
+        transitions: the 7th-order polynomials are evaluated once per level. The returned
+        array is the cache; do not modify it.
+        """
+        if level_bar != self._level:
+            self._surface = np.ascontiguousarray(self.model.surface_coefficients(level_bar))
+            self._level = level_bar
+        return self._surface
+
+    def level_and_spread(self, stiffness_bar: float) -> tuple[float, float]:
+        """The calibrated level used for ``stiffness_bar`` and the spread per bellows [bar]."""
+        requested = float(stiffness_bar)
+        level = min(max(requested, self.p_agr_min_bar), self.p_agr_max_bar)
+        return level, ((requested - level) / 3.0 if level != requested else 0.0)
+
     def __call__(self, reference_deg: np.ndarray, stiffness_bar: float) -> np.ndarray:
         """Feed-forward pressures ``(3,)`` [bar] (not yet clamped to the regulator range)."""
-        ax, ay, requested = float(reference_deg[0]), float(reference_deg[1]), float(stiffness_bar)
-        level = min(max(requested, self.p_agr_min_bar), self.p_agr_max_bar)
-        if level != self._level:
-            # The surface coefficients depend on P_agr only, which changes only during
-            # stiffness transitions: evaluate the 7th-order polynomials once per level.
-            self._surface = self.model.surface_coefficients(level)
-            self._level = level
-        basis = np.array([1.0, ax, ay, ax * ax, ax * ay, ay * ay])
-        p = self._surface @ basis
-        if level != requested:
-            p += (requested - level) / 3.0
+        level, spread = self.level_and_spread(stiffness_bar)
+        p = np.empty(3)
+        # Summed left to right in compiled scalar code (the FFvI kernel's own order).
+        feedforward_surface(self.surface_at(level), float(reference_deg[0]),
+                            float(reference_deg[1]), spread, p)
         return p
 
     def pressures_at_levels(self, reference_deg: np.ndarray,
@@ -186,6 +199,11 @@ class StiffnessGovernor:
         lo, hi = self.margin_bar, self.pressure_max_bar - self.margin_bar
         return np.max(np.maximum(lo - pressures_bar, 0.0) + np.maximum(pressures_bar - hi, 0.0),
                       axis=-1)
+
+    def feasible(self, pressures_bar: np.ndarray) -> bool:
+        """Whether feed-forward pressures ``(3,)`` [bar] keep the margins at both ends."""
+        lo, hi = self.margin_bar, self.pressure_max_bar - self.margin_bar
+        return all(lo <= p <= hi for p in pressures_bar.tolist())
 
     def __call__(self, feedforward: FeedForward, reference_deg: np.ndarray,
                  stiffness_bar: float) -> float:

@@ -69,6 +69,15 @@ from modules.controllers.base import (
     check_period,
     check_tilt,
 )
+from modules.controllers.ffvi_kernel import (
+    CFG,
+    CONFIG_SIZE,
+    INFEASIBLE,
+    OUT_SIZE,
+    STATE_SIZE,
+    ffvi_step,
+    geometry_array,
+)
 from modules.controllers.gain_schedule import ConstantGain, GainSchedule, LinearGain
 from modules.controllers.stiffness import RAMP_SHAPES, StiffnessSetpoint
 from modules.errors import InvalidInputError
@@ -152,11 +161,30 @@ class FFvIController:
         self.governor = StiffnessGovernor(self.pressure_max_bar)
         self.length_error = LengthError(ModuleGeometry(profile))
         self._stiffness = StiffnessSetpoint(stiffness_bar, 3.0 * self.pressure_max_bar)
-        self._integral_m_s = np.zeros(3)
-        self._correction_bar = np.zeros(3)
-        self._expected_deg: np.ndarray | None = None
+        # All dynamic state in one array the compiled step updates in place (layout in
+        # modules.controllers.ffvi_kernel); the named views below are what Python reads.
+        self._state = np.zeros(STATE_SIZE)
+        self._integral_m_s = self._state[0:3]
+        self._correction_bar = self._state[3:6]
         self._common_to_drop_bar = 0.0
         self._dropped_fraction = 1.0
+        geometry = self.length_error.geometry
+        self._geometry = geometry_array(geometry.top_points_m, geometry.base_points_m,
+                                        geometry.joint_height_m, geometry.top_offset_m)
+        cfg = self.config
+        flags = np.zeros(CONFIG_SIZE)
+        flags[CFG["p_max"]] = self.pressure_max_bar
+        flags[CFG["margin_lo"]] = self.governor.margin_bar
+        flags[CFG["margin_hi"]] = self.pressure_max_bar - self.governor.margin_bar
+        flags[CFG["integral_enabled"]] = cfg.integral_enabled
+        flags[CFG["zero_sum"]] = cfg.zero_sum
+        flags[CFG["product"]] = cfg.integral_form == "product"
+        flags[CFG["filtered"]] = cfg.response_time_s is not None
+        self._flags = flags
+        self._flags_checked = flags.copy()
+        self._flags_checked[CFG["check_feasible"]] = cfg.limit_stiffness
+        self._blend_dt = math.nan
+        self._blend = 0.0
 
     # -- construction of the paper's configurations -------------------------------------------
     @classmethod
@@ -190,9 +218,7 @@ class FFvIController:
 
     def reset(self) -> None:
         """Clear the integrators and finish any stiffness ramp at its target."""
-        self._integral_m_s[:] = 0.0
-        self._correction_bar[:] = 0.0
-        self._expected_deg = None
+        self._state[:] = 0.0  # integrals, corrections, expected response (marked unset)
         self._common_to_drop_bar = 0.0
         self._dropped_fraction = 1.0
         self._stiffness.reset()
@@ -228,9 +254,9 @@ class FFvIController:
         Raises:
             InvalidInputError: On a non-finite or misshaped input, or ``dt_s <= 0``.
         """
-        ref = check_tilt("reference_deg", reference_deg)
-        meas = check_tilt("measured_deg", measured_deg)
-        dt = check_period(dt_s)
+        ref, rx, ry = _tilt("reference_deg", reference_deg)
+        meas, mx, my = _tilt("measured_deg", measured_deg)
+        dt = dt_s if type(dt_s) is float and 0.0 < dt_s < math.inf else check_period(dt_s)
         cfg = self.config
         stiffness = self._stiffness.advance(dt)
         drop_bar = 0.0
@@ -239,62 +265,61 @@ class FFvIController:
             progress = self._stiffness.progress
             drop_bar = (progress - self._dropped_fraction) * self._common_to_drop_bar
             self._dropped_fraction = progress
-        if cfg.limit_stiffness:
-            stiffness = self.governor(self.feedforward, ref, stiffness)
-        ff = self.feedforward(ref, stiffness)
-        e_tilt = ref - meas
-        if cfg.response_time_s is not None:
-            if self._expected_deg is None:
-                self._expected_deg = meas.copy()  # start where the module is
-            blend = 1.0 - math.exp(-dt / cfg.response_time_s)
-            self._expected_deg += blend * (ref - self._expected_deg)
-            lengths = self.length_error.lengths_m(np.stack([ref, meas, self._expected_deg]))
-            e_integrated = lengths[2] - lengths[1]
-        else:
-            lengths = self.length_error.lengths_m(np.stack([ref, meas]))
-            e_integrated = lengths[0] - lengths[1]
-        e_l = lengths[0] - lengths[1]
-        e_t = math.hypot(e_tilt[0], e_tilt[1])
+        e_t = math.hypot(rx - mx, ry - my)
         gain = float(cfg.gain_schedule(e_t)) if cfg.integral_enabled else 0.0
-        p_max = self.pressure_max_bar
-
-        if drop_bar != 0.0:
-            if cfg.integral_form == "incremental":
-                self._correction_bar -= drop_bar
-            elif gain > 0:
-                self._integral_m_s -= drop_bar / gain
-        if cfg.integral_enabled:
-            step = e_integrated * dt
-            if cfg.zero_sum:
-                step = step - step.mean()
-            # Conditional integration: no increment that pushes a bellows whose command
-            # is already at a limit further out.
-            previous = ff + self._correction_bar
-            push_up = (previous >= p_max) & (step > 0)
-            push_down = (previous <= 0.0) & (step < 0)
-            step = np.where(push_up | push_down, 0.0, step)
-            self._integral_m_s += step
-            if cfg.integral_form == "incremental":
-                self._correction_bar += gain * step
-            else:
-                self._correction_bar = gain * self._integral_m_s
-        raw = ff + self._correction_bar
-        pressures = np.clip(raw, 0.0, p_max)
-        saturated = raw != pressures
-        if cfg.integral_enabled and np.any(saturated):
-            # Back-calculation: the stored correction becomes what was actually applied.
-            self._correction_bar = pressures - ff
-            if cfg.integral_form == "product" and gain > 0:
-                self._integral_m_s = self._correction_bar / gain
+        if cfg.response_time_s is not None and dt != self._blend_dt:
+            self._blend_dt, self._blend = dt, 1.0 - math.exp(-dt / cfg.response_time_s)
+        # One fresh block per step: callers keep outputs (e.g. a command queued for the
+        # next cycle), so they must not be overwritten by the next step.
+        block = np.empty(OUT_SIZE)
+        saturated = np.empty(3, dtype=np.bool_)
+        feedforward = self.feedforward
+        if type(feedforward) is FeedForward:
+            # The plain model: evaluated inside the compiled step, with the governor's
+            # feasibility test there too; the governor's search only when it fails.
+            level, spread = feedforward.level_and_spread(stiffness)
+            code = ffvi_step(rx, ry, mx, my, dt, gain, self._blend, drop_bar,
+                             feedforward.surface_at(level), spread, False, self._geometry,
+                             self._flags_checked, self._state, block, saturated)
+            if code == INFEASIBLE:
+                stiffness = self.governor(feedforward, ref, stiffness)
+                level, spread = feedforward.level_and_spread(stiffness)
+                ffvi_step(rx, ry, mx, my, dt, gain, self._blend, drop_bar,
+                          feedforward.surface_at(level), spread, False, self._geometry,
+                          self._flags, self._state, block, saturated)
+        else:
+            # A replaced evaluator (e.g. a runtime's load-compensated one): call it, once
+            # more only if the governor moves the level.
+            ff = feedforward(ref, stiffness)
+            if cfg.limit_stiffness and not self.governor.feasible(ff):
+                stiffness = self.governor(feedforward, ref, stiffness)
+                ff = feedforward(ref, stiffness)
+            block[3:6] = ff
+            ffvi_step(rx, ry, mx, my, dt, gain, self._blend, drop_bar, _NO_SURFACE, 0.0, True,
+                      self._geometry, self._flags, self._state, block, saturated)
         return ControllerOutput(
-            pressures_bar=pressures,
-            feedforward_bar=ff,
-            correction_bar=pressures - ff,
-            integral_m_s=self._integral_m_s.copy(),
+            pressures_bar=block[0:3],
+            feedforward_bar=block[3:6],
+            correction_bar=block[6:9],
+            integral_m_s=block[9:12],
             gain=gain,
-            length_error_m=e_l,
-            tilt_error_deg=e_tilt,
+            length_error_m=block[12:15],
+            tilt_error_deg=block[15:17],
             total_error_deg=e_t,
             stiffness_bar=stiffness,
             saturated=saturated,
         )
+
+
+_NO_SURFACE = np.zeros((3, 6))
+_FLOAT = np.dtype(float)
+
+
+def _tilt(name: str, value: np.ndarray | tuple[float, float]) -> tuple[np.ndarray, float, float]:
+    """A validated tilt [deg] as an array and two floats (fast for a finite float ``(2,)``)."""
+    if type(value) is not np.ndarray or value.shape != (2,) or value.dtype != _FLOAT:
+        value = check_tilt(name, value)
+    x, y = value.tolist()
+    if not (math.isfinite(x) and math.isfinite(y)):
+        check_tilt(name, value)  # raises, with the message every tilt check gives
+    return value, x, y

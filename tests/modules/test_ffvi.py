@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -120,10 +122,11 @@ def test_stiffness_step_keeps_the_tilt_reference(make, model):
     ctrl = make()
     ref = (4.0, -3.0)
     ctrl.update(ref, ref, DT)
-    ctrl.set_stiffness(11.0)
+    level = model.validity.p_agr_range_bar[1] - 0.5  # a new level inside the calibration
+    ctrl.set_stiffness(level)
     out = ctrl.update(ref, ref, DT)
-    assert out.stiffness_bar == pytest.approx(11.0)
-    np.testing.assert_allclose(out.feedforward_bar, model.pressures_bar(*ref, 11.0))
+    assert out.stiffness_bar == pytest.approx(level)
+    np.testing.assert_allclose(out.feedforward_bar, model.pressures_bar(*ref, level))
 
 
 def test_stiffness_ramp_is_smooth_and_monotone(make):
@@ -223,3 +226,162 @@ def test_ramp_shapes(shape):
     assert ramp.value_bar(5.0) == 9.0
     with pytest.raises(InvalidInputError):
         StiffnessRamp(6.0, 9.0, -1.0, shape)
+
+
+# -- the compiled step against a straightforward NumPy formulation ---------------------------
+class _NumpyReference:
+    """FFvI written plainly with NumPy (the formulation before the compiled kernel).
+
+    Shares the controller's feed-forward evaluator, governor, inverse kinematics and
+    stiffness setpoint (tested on their own), and re-implements the rest: the expected
+    response, the gain, the integration, the anti-windup and the saturation. ``raw`` keeps
+    the unsaturated command, so flags can be compared away from round-off at a limit.
+    """
+
+    def __init__(self, ctrl: FFvIController) -> None:
+        self.ctrl = ctrl
+        self.integral = np.zeros(3)
+        self.correction = np.zeros(3)
+        self.expected = None
+        self.common_to_drop = 0.0
+        self.dropped = 1.0
+        self.raw = np.zeros(3)
+
+    def set_stiffness(self, value: float, ramp_s: float = 0.0) -> None:
+        self.ctrl._stiffness.request(value, ramp_s, self.ctrl.config.ramp_shape)
+        if self.ctrl.config.zero_sum:
+            self.common_to_drop, self.dropped = float(self.correction.mean()), 0.0
+
+    def reset(self) -> None:
+        self.integral[:] = 0.0
+        self.correction[:] = 0.0
+        self.expected, self.common_to_drop, self.dropped = None, 0.0, 1.0
+        self.ctrl._stiffness.reset()
+
+    def update(self, ref, meas, dt) -> dict:
+        c, cfg = self.ctrl, self.ctrl.config
+        ref, meas = np.asarray(ref, float), np.asarray(meas, float)
+        stiffness = c._stiffness.advance(dt)
+        drop = 0.0
+        if self.dropped < 1.0:
+            progress = c._stiffness.progress
+            drop = (progress - self.dropped) * self.common_to_drop
+            self.dropped = progress
+        if cfg.limit_stiffness:
+            stiffness = c.governor(c.feedforward, ref, stiffness)
+        ff = c.feedforward(ref, stiffness)
+        e_tilt = ref - meas
+        if cfg.response_time_s is not None:
+            if self.expected is None:
+                self.expected = meas.copy()
+            self.expected += (1.0 - math.exp(-dt / cfg.response_time_s)) * (ref - self.expected)
+            lengths = c.length_error.lengths_m(np.stack([ref, meas, self.expected]))
+            e_int = lengths[2] - lengths[1]
+        else:
+            lengths = c.length_error.lengths_m(np.stack([ref, meas]))
+            e_int = lengths[0] - lengths[1]
+        e_t = math.hypot(e_tilt[0], e_tilt[1])
+        gain = float(cfg.gain_schedule(e_t)) if cfg.integral_enabled else 0.0
+        p_max = c.pressure_max_bar
+        if drop != 0.0:
+            if cfg.integral_form == "incremental":
+                self.correction -= drop
+            elif gain > 0:
+                self.integral -= drop / gain
+        if cfg.integral_enabled:
+            step = e_int * dt
+            if cfg.zero_sum:
+                step = step - step.mean()
+            previous = ff + self.correction
+            step = np.where(((previous >= p_max) & (step > 0)) | ((previous <= 0) & (step < 0)),
+                            0.0, step)
+            self.integral += step
+            if cfg.integral_form == "incremental":
+                self.correction += gain * step
+            else:
+                self.correction = gain * self.integral
+        self.raw = ff + self.correction
+        pressures = np.clip(self.raw, 0.0, p_max)
+        saturated = self.raw != pressures
+        if cfg.integral_enabled and np.any(saturated):
+            self.correction = pressures - ff
+            if cfg.integral_form == "product" and gain > 0:
+                self.integral = self.correction / gain
+        return {"pressures_bar": pressures, "feedforward_bar": ff,
+                "correction_bar": pressures - ff, "integral_m_s": self.integral.copy(),
+                "gain": gain, "length_error_m": lengths[0] - lengths[1],
+                "tilt_error_deg": e_tilt, "total_error_deg": e_t, "stiffness_bar": stiffness,
+                "saturated": saturated}
+
+
+class _OffsetFeedForward(FeedForward):
+    """A runtime-style replacement evaluator (the chain runtime adds a load offset)."""
+
+    def __init__(self, base: FeedForward) -> None:
+        super().__init__(base.model)
+        self.offset_bar = np.array([0.3, -0.2, 0.1])
+
+    def __call__(self, reference_deg, stiffness_bar):
+        return super().__call__(reference_deg, stiffness_bar) + self.offset_bar
+
+    def pressures_at_levels(self, reference_deg, levels_bar):
+        return super().pressures_at_levels(reference_deg, levels_bar) + self.offset_bar
+
+
+def _recorded_inputs(n: int = 1200) -> tuple[np.ndarray, np.ndarray]:
+    """A sine reference, a noisy lagging measurement, and a saturating stretch."""
+    t = np.arange(n) * DT
+    ref = np.c_[12 * np.sin(t), 12 * np.sin(t + 1.3)]
+    ref[500:650] = (40.0, -40.0)
+    ref[650:800] = (-15.0, 18.0)
+    meas = np.r_[np.zeros((5, 2)), ref[:-5]]
+    meas += np.random.default_rng(3).normal(0.0, 0.3, meas.shape)
+    meas[500:650] = 0.0
+    return ref, meas
+
+
+@pytest.mark.parametrize("config", [
+    {}, {"integral_form": "product"}, {"response_time_s": None}, {"zero_sum": False},
+    {"limit_stiffness": False}, {"integral_enabled": False},
+    {"gain_schedule": ConstantGain(350.0)},
+    {"integral_form": "product", "response_time_s": None, "zero_sum": False}],
+    ids=lambda c: ",".join(f"{k}={v}" for k, v in c.items()) or "default")
+@pytest.mark.parametrize("replaced_feedforward", [False, True], ids=["model", "replaced"])
+def test_update_equals_the_numpy_reference(make, config, replaced_feedforward):
+    ctrl = make(**config)
+    if replaced_feedforward:
+        ctrl.feedforward = _OffsetFeedForward(ctrl.feedforward)
+    reference = _NumpyReference(make(**config))
+    reference.ctrl.feedforward = ctrl.feedforward  # the same evaluator (and its cache)
+    ref, meas = _recorded_inputs()
+    # Stiffness steps and ramps, one past the calibration and one the governor must cut.
+    events = {100: (12.0, 2.0), 300: (15.0, 0.0), 450: (3.0, 1.5), 700: (14.5, 0.5),
+              900: (9.0, 0.0)}
+    for k in range(len(ref)):
+        if k in events:
+            ctrl.set_stiffness(*events[k])
+            reference.set_stiffness(*events[k])
+        if k == 1000:
+            ctrl.reset()
+            reference.reset()
+        dt = DT if k % 97 else 0.013  # an odd period now and then
+        r, m = (ref[k], meas[k]) if k % 3 else (tuple(ref[k]), tuple(meas[k]))
+        out, want = ctrl.update(r, m, dt), reference.update(r, m, dt)
+        for name, value in want.items():
+            if name == "saturated":
+                # At a limit the back-calculated command sits within round-off of it.
+                clear = np.minimum(np.abs(reference.raw), np.abs(reference.raw - 5.0)) > 1e-9
+                assert np.array_equal(out.saturated[clear], value[clear]), k
+            else:
+                np.testing.assert_allclose(getattr(out, name), value, rtol=0.0, atol=1e-12,
+                                           err_msg=f"{name} at step {k}")
+        np.testing.assert_allclose(ctrl.integral_m_s, reference.integral, rtol=0, atol=1e-15)
+
+
+def test_outputs_are_not_overwritten_by_the_next_step(make):
+    # A harness queues a command for the next cycle (I/O delay): it must stay as it was.
+    ctrl = make()
+    first = ctrl.update((5.0, -3.0), (0.0, 0.0), DT)
+    kept = first.pressures_bar.copy()
+    ctrl.update((-5.0, 3.0), (1.0, 1.0), DT)
+    np.testing.assert_array_equal(first.pressures_bar, kept)
