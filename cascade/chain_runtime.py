@@ -393,8 +393,9 @@ class Chain:
         self._rate_rad_s += alpha * ((self.measured_tilts_rad - previous) / dt - self._rate_rad_s)
         damping = (self.load_compensation.damping_offsets_bar(self._rate_rad_s)
                    if self.load_compensation is not None else np.zeros((self.module_count, 3)))
+        measured_deg = np.degrees(self.measured_tilts_rad)   # every module in one call
         for k, (m, ctrl) in enumerate(zip(self.modules, self.controllers, strict=True)):
-            out = ctrl.update(ref_deg[k], np.degrees(self.measured_tilts_rad[k]), dt)
+            out = ctrl.update(ref_deg[k], measured_deg[k], dt)
             self.command_bar[k] = m.write(out.pressures_bar + damping[k])
         elapsed = time.perf_counter() - t0
         self._cycle_times_s.append(elapsed)

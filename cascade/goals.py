@@ -26,6 +26,10 @@ from cascade.errors import CascadeError
 
 _POSITION_ROWS = np.array([True, True, True, False, False, False])
 _POSITION_ROWS.setflags(write=False)
+_EYE3 = np.eye(3)
+# ``np.allclose(R R^T, I, atol=1e-6)`` (default rtol 1e-5), written out: the run loop builds
+# a goal at every task tick and allclose's generic path costs more than the rest of it.
+_ORTHO_TOL = 1e-6 + 1e-5 * np.abs(_EYE3)
 
 
 class GoalError(CascadeError, ValueError):
@@ -34,7 +38,7 @@ class GoalError(CascadeError, ValueError):
 
 def _vec3(value: object, name: str) -> np.ndarray:
     v = np.asarray(value, dtype=float)
-    if v.shape != (3,) or not np.all(np.isfinite(v)):
+    if v.shape != (3,) or not np.isfinite(v).all():
         raise GoalError(f"{name} must be three finite numbers, got {value!r}")
     return v
 
@@ -89,9 +93,9 @@ class _GoalBase:
         object.__setattr__(self, "position_m", tuple(_vec3(self.position_m, "position_m")))
         if self.stiffness_bar is not None:
             s = np.asarray(self.stiffness_bar, dtype=float).ravel()
-            if not np.all(np.isfinite(s)) or np.any(s <= 0):
+            if not (np.isfinite(s).all() and (s > 0).all()):
                 raise GoalError("stiffness_bar must be positive finite values [bar]")
-            object.__setattr__(self, "stiffness_bar", tuple(float(v) for v in s))
+            object.__setattr__(self, "stiffness_bar", tuple(s.tolist()))
         for name in ("position_weight_per_m", "orientation_weight_per_rad"):
             w = getattr(self, name)
             if w is not None and not (math.isfinite(w) and w >= 0):
@@ -136,8 +140,8 @@ class PoseGoal(_GoalBase):
     def __post_init__(self) -> None:
         super().__post_init__()
         r = np.array(self.rotation, dtype=float)
-        if r.shape != (3, 3) or not np.all(np.isfinite(r)) or \
-                not np.allclose(r @ r.T, np.eye(3), atol=1e-6) or np.linalg.det(r) < 0:
+        if r.shape != (3, 3) or not np.isfinite(r).all() or \
+                not (np.abs(r @ r.T - _EYE3) <= _ORTHO_TOL).all() or np.linalg.det(r) < 0:
             raise GoalError("rotation must be a 3 x 3 proper rotation matrix")
         r.setflags(write=False)
         object.__setattr__(self, "rotation", r)

@@ -55,6 +55,7 @@ class LoadCompensation:
         self.inertia_kg_m2 = np.array([0.5 * (m[i, i] + m[j, j]) for i, j in self._idx])
 
         self._balance = np.zeros((chain.module_count, 3, 3))
+        self._damping_rhs = np.zeros((chain.module_count, 3))
         self._mapped = False
         self.damping_nm_s_per_rad = np.zeros(chain.module_count)
 
@@ -137,7 +138,8 @@ class LoadCompensation:
         Per module the offsets sum to zero and make the torque ``-c_k * rate``.
         """
         torque = -self.damping_nm_s_per_rad[:, None] * np.asarray(rates_rad_s, dtype=float)
-        rhs = np.concatenate([torque, np.zeros((torque.shape[0], 1))], axis=1)
+        rhs = self._damping_rhs    # (N, 3), last column stays zero (the sum condition)
+        rhs[:, :2] = torque
         dp = np.einsum("nij,nj->ni", self._balance, rhs)
         return np.clip(dp, -self.max_offset_bar, self.max_offset_bar)
 
@@ -161,10 +163,23 @@ class CompensatedFeedForward(FeedForward):
         self._centre = float(m.p_agr_centre_bar)
         self._half = float(m.p_agr_half_span_bar)
         self._orders = np.arange(m.coefficients.shape[2], dtype=float)
+        self._last: tuple[float, float, float, np.ndarray] | None = None
 
     def base_pressures_bar(self, reference_deg: np.ndarray, stiffness_bar: float) -> np.ndarray:
         """The calibrated feed-forward alone ``(3,)`` [bar]."""
         ax, ay = float(reference_deg[0]), float(reference_deg[1])
+        stiffness = float(stiffness_bar)
+        last = self._last
+        # The same reference and stiffness come back within a cycle (the load update, the
+        # controller, its governor) and between task ticks: reuse the last evaluation.
+        if last is not None and last[0] == ax and last[1] == ay and last[2] == stiffness:
+            return last[3].copy()
+        p = self._evaluate(ax, ay, stiffness)
+        self._last = (ax, ay, stiffness, p)
+        return p.copy()
+
+    def _evaluate(self, ax: float, ay: float, stiffness_bar: float) -> np.ndarray:
+        """Eq. 10 at tilts ``(ax, ay)`` [deg], extended linearly outside the range."""
         level = min(max(float(stiffness_bar), self.p_agr_min_bar), self.p_agr_max_bar)
         powers = ((level - self._centre) / self._half) ** self._orders
         surface = (self._coeffs @ powers).reshape(3, 6)

@@ -135,7 +135,9 @@ class ModuleAdapter(ABC):
             AdapterStateError: If not configured or in FAULT.
             CommunicationError: If the hardware did not answer.
         """
-        self._require((AdapterState.INACTIVE, AdapterState.ACTIVE), "read")
+        state = self._state
+        if state is not AdapterState.ACTIVE and state is not AdapterState.INACTIVE:
+            raise AdapterStateError(self.name, state, "read")
         return self.on_read()
 
     def write(self, pressures_bar: np.ndarray) -> None:
@@ -145,11 +147,12 @@ class ModuleAdapter(ABC):
             AdapterStateError: If not ACTIVE.
             InvalidInputError: On a wrong shape or a non-finite value (nothing is sent).
         """
-        self._require((AdapterState.ACTIVE,), "write")
+        if self._state is not AdapterState.ACTIVE:
+            raise AdapterStateError(self.name, self._state, "write")
         p = np.asarray(pressures_bar, dtype=float)
         if p.shape != (3,):
             raise InvalidInputError("pressures_bar", f"expected 3 values, got shape {p.shape}")
-        if not np.all(np.isfinite(p)):
+        if not np.isfinite(p).all():
             raise InvalidInputError("pressures_bar", f"non-finite setpoint {p.tolist()}")
         self.on_write(p)
 

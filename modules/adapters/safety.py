@@ -289,18 +289,19 @@ class SafetyLayer:
             self.counters.rejected_in_fault += 1
             return self.applied_bar.copy()
         p = np.asarray(pressures_bar, dtype=float).reshape(-1)
-        if p.shape != (3,) or not np.all(np.isfinite(p)):
+        if p.shape != (3,) or not np.isfinite(p).all():
             self.counters.rejected_nonfinite += 1
             self._check_watchdog(now, "no valid command (non-finite commands)")
             return self.applied_bar.copy()
+        values = p.tolist()      # scalar arithmetic below: three values per cycle
         cfg = self.config
         limit = cfg.pressure_limit_bar
         dt = 0.0 if self._last_applied_s is None else max(now - self._last_applied_s, 0.0)
         step = cfg.slew_limit_bar_per_s * dt
-        counters, prev = self.counters, self.applied_bar
-        out = np.empty(3)
+        counters, prev = self.counters, self.applied_bar.tolist()
+        out = [0.0, 0.0, 0.0]
         for i in range(3):
-            v = float(p[i])
+            v = values[i]
             if v < 0.0:
                 v = 0.0
                 counters.clamped_low += 1
@@ -312,7 +313,7 @@ class SafetyLayer:
                 v = min(max(v, lo), hi)
                 counters.slew_limited += 1
             out[i] = v
-        p = out
+        p = np.array(out)
         self._armed = True
         self._last_valid_command_s = now
         if self._send(p):

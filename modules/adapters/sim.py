@@ -66,6 +66,10 @@ class SimulatedChain:
         self._setpoints_bar = np.zeros((n, 3))
         self._frozen_rad: list[np.ndarray | None] = [None] * n
         self._pending_s = 0.0
+        # Per-module constants of the read path (it runs every control cycle of every module).
+        self._tilt_index = chain.tilt_q_index
+        self._noise_bar = [p.regulator.readback_noise_bar for p in chain.profiles]
+        self._bias: list[tuple[SimFaultInjection, np.ndarray] | None] = [None] * n
         self.dynamics.reset(initial_tilts_rad, initial_pressures_bar)
         if initial_pressures_bar is not None:
             self._setpoints_bar[:] = np.asarray(initial_pressures_bar, dtype=float)
@@ -116,18 +120,22 @@ class SimulatedChain:
         inj = self.injections[k]
         if inj.link_lost:
             raise CommunicationError(f"m{k + 1}", "simulated link lost")
-        true_deg = np.degrees(self.dynamics.tilts_rad[k])
-        measured = np.radians(self.sensors[k].measure_deg(true_deg)
-                              + np.asarray(inj.tilt_bias_deg, dtype=float))
+        # This module's row of ``dynamics.tilts_rad`` without gathering every module's.
+        true_deg = np.degrees(self.dynamics.q[self._tilt_index[k]])
+        bias = self._bias[k]
+        if bias is None or bias[0] is not inj:   # injections may be replaced directly
+            bias = (inj, np.asarray(inj.tilt_bias_deg, dtype=float))
+            self._bias[k] = bias
+        measured = np.radians(self.sensors[k].measure_deg(true_deg) + bias[1])
         if inj.freeze_tilts:
             if self._frozen_rad[k] is None:
                 self._frozen_rad[k] = measured
-            measured = self._frozen_rad[k]
-        noise = self.chain.profiles[k].regulator.readback_noise_bar
+            measured = self._frozen_rad[k].copy()   # the reading must not alias the frozen one
+        noise = self._noise_bar[k]
         pressures = self.dynamics.pressure_bar[k].copy()
         if noise > 0:
             pressures = pressures + self.rng.normal(0.0, noise, 3)
-        return ModuleReading(self.time_s, np.array(measured, dtype=float), pressures)
+        return ModuleReading(self.dynamics.time_s, measured, pressures)
 
     def _write(self, k: int, pressures_bar: np.ndarray) -> None:
         if self.injections[k].link_lost:
