@@ -48,11 +48,13 @@ def main(argv: list[str] | None = None) -> int:
         chain.home()
         lean = model.tip_pose(np.radians(np.tile([[3.0, -2.0]], (n, 1))) * min(1.0, 3.0 / n))
         twist = model.tip_pose(np.radians(np.tile([[-2.0, 3.0]], (n, 1))) * min(1.0, 3.0 / n))
+        # A stiffer level inside every module's calibrated P_agr range.
+        stiffer_bar = min(r[1] for r in chain.built.p_agr_range_bar) - 0.5
         goals = [
             ("position", PositionGoal(tuple(lean.translation))),
             ("pose", PoseGoal.from_se3(twist)),
             ("axis", AxisGoal(tuple(lean.translation), axis=tuple(lean.rotation[:, 2]))),
-            ("pose, stiffer", PoseGoal.from_se3(twist, stiffness_bar=(12.0,) * n)),
+            ("pose, stiffer", PoseGoal.from_se3(twist, stiffness_bar=(stiffer_bar,) * n)),
         ]
         for label, goal in goals:
             out = chain.move_to(goal, label=label)

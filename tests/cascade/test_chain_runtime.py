@@ -51,11 +51,14 @@ def test_stiffness_goal_changes_p_agr_and_keeps_pose() -> None:
         chain.home()
         goal = reachable_goal(chain)
         soft = chain.move_to(goal)
+        # A stiffer level inside every module's calibrated P_agr range.
+        level = min(r[1] for r in chain.built.p_agr_range_bar) - 0.5
         stiff = chain.move_to(PoseGoal.from_se3(chain.built.model.tip_pose(
-            chain.reference_tilts_rad), stiffness_bar=(12.0, 12.0, 12.0)))
+            chain.reference_tilts_rad), stiffness_bar=(level,) * 3))
+    assert level > 9.5
     assert soft.stiffness_bar == pytest.approx((9.0, 9.0, 9.0), abs=1e-3)
-    assert stiff.stiffness_bar == pytest.approx((12.0, 12.0, 12.0), abs=1e-3)
-    assert np.allclose(stiff.measured_p_agr_bar, 12.0, atol=0.2)
+    assert stiff.stiffness_bar == pytest.approx((level,) * 3, abs=1e-3)
+    assert np.allclose(stiff.measured_p_agr_bar, level, atol=0.2)
     assert stiff.position_err_mm <= 2.0 and stiff.status == "reached"
 
 
@@ -167,7 +170,7 @@ def test_adapter_count_must_match() -> None:
 
 
 def test_warns_when_a_base_module_cannot_be_made_stiff_enough() -> None:
-    heavy = ChainConfig(name="heavy", module_count=6, payload={"mass_kg": 1.0})
+    heavy = ChainConfig(name="heavy", module_count=6, payload={"mass_kg": 3.0})
     warnings = Chain(heavy).warnings
     assert warnings and warnings[0].startswith("module 1 needs P_agr")
     assert Chain(ChainConfig(name="light", module_count=2)).warnings == ()
