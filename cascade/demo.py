@@ -68,8 +68,9 @@ def demo_goals(chain: Chain) -> tuple[DemoGoal, ...]:
     model = chain.built.model
     scale = min(1.0, 3.0 / n)  # keep long chains' tip inside their workspace
     base_stiffness = np.array(chain.built.stiffness_bar, dtype=float)
-    stiff = tuple(float(s) for s in np.minimum(base_stiffness + 3.0,
-                                               chain.built.p_agr_range_bar[:, 1] - 0.5))
+    # Stiffer by up to 3 bar, inside the calibrated range, never softer than configured.
+    stiff = tuple(float(s) for s in np.maximum(base_stiffness, np.minimum(
+        base_stiffness + 3.0, chain.built.p_agr_range_bar[:, 1] - 0.5)))
     t1 = model.tip_pose(_tilt_set(n, ((4.0, -3.0), (3.0, 2.0), (-2.0, 4.0)), scale))
     t2 = model.tip_pose(_tilt_set(n, ((-5.0, 2.0), (2.0, -4.0), (3.0, 3.0)), scale))
     t3 = model.tip_pose(_tilt_set(n, ((6.0, 0.0), (0.0, 5.0), (-3.0, -3.0)), scale))

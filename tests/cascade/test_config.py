@@ -40,10 +40,10 @@ def test_examples_load(name, count):
 
 def test_module_list_entries_override_defaults():
     cfg = load_config(EXAMPLES / "chain_6.yaml")
-    assert [m.stiffness_bar for m in cfg.modules] == [12.0, 11.0, 10.0, 9.0, 9.0, 9.0]
+    assert [m.stiffness_bar for m in cfg.modules] == [10.5, 10.0, 9.5, 9.0, 9.0, 9.0]
     assert cfg.modules[5].tilt_limits_x_deg == (-8.0, 8.0)
     assert cfg.modules[0].tilt_limits_x_deg is None
-    assert cfg.payload.mass_kg == 0.0  # see the example's comment
+    assert cfg.payload.mass_kg == pytest.approx(0.3)
     assert cfg.tool_offset_m == pytest.approx((0.0, 0.0, 0.04))
 
 
