@@ -1,5 +1,6 @@
 # Six modules listed one by one: the base modules carry the rest of the chain, so they run
-# stiffer (within the shipped model's 6-10.8 bar); the tip carries a 0.3 kg gripper 40 mm beyond the last plate.
+# stiffer (inside the shipped model's 6-10.8 bar); the tip carries a 0.3 kg gripper 40 mm
+# beyond the last plate.
 name: pneutrunk_6
 module_defaults:
   profile: pneutrunk
