@@ -59,10 +59,9 @@ class LoadCompensation:
         self._mapped = False
         self.damping_nm_s_per_rad = np.zeros(chain.module_count)
 
-    def _residual(self, tilts: np.ndarray, p: np.ndarray) -> np.ndarray:
+    def _gravity(self, tilts: np.ndarray) -> np.ndarray:
         q = self.chain.tilts_to_q(tilts)
-        gravity = pin.computeGeneralizedGravity(self.model, self.data, q)[self._idx]
-        return self.forces.static_torques(tilts, p) - gravity
+        return pin.computeGeneralizedGravity(self.model, self.data, q)[self._idx]
 
     def offsets_bar(self, tilts_rad: np.ndarray, pressures_bar: np.ndarray,
                     refresh: bool = True) -> np.ndarray:
@@ -78,8 +77,7 @@ class LoadCompensation:
         tilts = np.ascontiguousarray(tilts_rad, dtype=float)
         p = np.ascontiguousarray(pressures_bar, dtype=float)
         n = tilts.shape[0]
-        q = self.chain.tilts_to_q(tilts)
-        gravity = pin.computeGeneralizedGravity(self.model, self.data, q)[self._idx]
+        gravity = self._gravity(tilts)
         heights = self.forces.heights(tilts)
         b0 = self.forces.static_torques(tilts, p, heights)
         if refresh or not self._mapped:
@@ -96,7 +94,7 @@ class LoadCompensation:
                 self._mapped = False
                 return np.zeros_like(p)
             self._mapped = True
-            total, bellows = self.tilt_stiffness(tilts, p)
+            total, bellows = self._tilt_stiffness(tilts, p, gravity, b0)
             # A module near buckling (gravity eating its stiffness) needs the damping most:
             # size it on at least a fraction of the bellows' own stiffness.
             stiffness = np.maximum(total, STIFFNESS_FLOOR_RATIO * np.maximum(bellows, 0.0))
@@ -121,15 +119,25 @@ class LoadCompensation:
         """
         tilts = np.ascontiguousarray(tilts_rad, dtype=float)
         p = np.ascontiguousarray(pressures_bar, dtype=float)
-        r0 = self._residual(tilts, p)
-        b0 = self.forces.static_torques(tilts, p)
+        return self._tilt_stiffness(tilts, p, self._gravity(tilts),
+                                    self.forces.static_torques(tilts, p))
+
+    def _tilt_stiffness(self, tilts: np.ndarray, p: np.ndarray, gravity: np.ndarray,
+                        b0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`tilt_stiffness` given the gravity and bellows torques at ``tilts``.
+
+        The bellows torques of each perturbed configuration serve both the total and the
+        bellows-only stiffness (each is evaluated once, not twice).
+        """
+        r0 = b0 - gravity
         total = np.zeros(tilts.shape[0])
         bellows = np.zeros(tilts.shape[0])
         for axis in range(2):
             ti = tilts.copy()
             ti[:, axis] += _DA_RAD
-            total += -(self._residual(ti, p)[:, axis] - r0[:, axis]) / _DA_RAD / 2.0
-            bellows += -(self.forces.static_torques(ti, p)[:, axis] - b0[:, axis]) / _DA_RAD / 2.0
+            bi = self.forces.static_torques(ti, p)
+            total += -((bi - self._gravity(ti))[:, axis] - r0[:, axis]) / _DA_RAD / 2.0
+            bellows += -(bi[:, axis] - b0[:, axis]) / _DA_RAD / 2.0
         return total, bellows
 
     def damping_offsets_bar(self, rates_rad_s: np.ndarray) -> np.ndarray:
