@@ -52,7 +52,14 @@ from cascade.goals import _POSITION_ROWS, ErrorTerm, Goal, GoalError, PositionGo
 from cascade.model import Chain
 from cascade.resolver_damping import LevenbergMarquardt
 from cascade.resolver_feedforward import StackedFeedForward
-from cascade.resolver_kernels import candidate, fill_bounds, load_floor, toward_preference
+from cascade.resolver_kernels import (
+    candidate,
+    clipped_start,
+    fill_bounds,
+    load_floor,
+    prepare_step,
+    toward_preference,
+)
 from cascade.resolver_load import LoadRule
 from cascade.resolver_problem import QPSettings, ResolverQP
 from cascade.resolver_result import STATUSES, ModuleTarget, ResolverResult, Status
@@ -151,6 +158,10 @@ class Resolver:
         self._restart_below_rad = math.radians(cfg.restart_below_deg)
         self._frame_cache: dict[str, int] = {}
         self._eye = np.eye(2 * n)
+        # Linearisation buffers of a step (rewritten by every step).
+        self._p_now = np.empty((n, 3))
+        self._dp_dtilt = np.empty((n, 3, 2))
+        self._dp_ds = np.empty((n, 3))
 
     # -- limits (read-only views) -------------------------------------------------------------
     @property
@@ -213,10 +224,16 @@ class Resolver:
 
     def _start(self, tilts: np.ndarray, stiffness: np.ndarray) -> _Iterate:
         """Clip the start into the boxes and make its pressures feasible."""
-        tilts = np.clip(tilts, self._tilt_lo, self._tilt_hi)
-        stiffness = np.clip(stiffness, self._s_lo, self._s_hi)
-        p = self.ff.pressures(tilts, stiffness)
-        bad = np.any(self._pressure_violation(p) > 0.0, axis=1)
+        n, ff = self.module_count, self.ff
+        clipped, s_clipped, bad = np.empty((n, 2)), np.empty(n), np.empty(n, dtype=np.bool_)
+        # The common case (a feasible start) in one compiled pass.
+        if not clipped_start(np.ascontiguousarray(tilts, dtype=float),
+                             np.ascontiguousarray(stiffness, dtype=float), self._tilt_lo,
+                             self._tilt_hi, self._s_lo, self._s_hi, ff.coefficients,
+                             ff.centre_bar, ff.half_span_bar, self._p_lo, self._p_hi, clipped,
+                             s_clipped, bad):
+            return _Iterate(clipped, s_clipped)
+        tilts, stiffness = clipped, s_clipped
         for _ in range(40):
             if not bad.any():
                 return _Iterate(tilts, stiffness)
@@ -400,20 +417,25 @@ class Resolver:
             it, or ``None`` if the QP was not solved.
         """
         n, nt, qp, ff = self.module_count, 2 * self.module_count, self.qp, self.ff
-        p_now, dp_dtilt, dp_ds = ff.linearise(it.tilts, it.stiffness)
         t = it.tilts.reshape(-1)
-        _, add = qp.assemble_cost(term.jacobian, w, term.error, t, mu, self._reg,
-                                  self._w_post2, self._c_s)
+        p_now, margin = self._p_now, np.zeros(3 * n)
+        # Linearise the model, build the cost, the pressure rows and the bounds in one call.
+        add = prepare_step(ff.coefficients, ff.centre_bar, ff.half_span_bar, it.tilts,
+                           it.stiffness, np.ascontiguousarray(term.jacobian), w, term.error, mu,
+                           self._reg, self._w_post2, self._c_s, qp._px, qp._p_dense, qp.g,
+                           qp._ax, p_now, self._dp_dtilt, self._dp_ds, self._tilt_lo_flat,
+                           self._tilt_hi_flat, self._step_tilt, s_lo, self._s_hi, self._step_s,
+                           self._p_lo_flat, self._p_hi_flat, margin, qp.l, qp.u)
+        qp.cost_and_rows_written()
         g_t = qp.g[:nt].copy()
-        qp.set_pressure_rows(dp_dtilt, dp_ds)
         p_now = p_now.reshape(-1)
-        margin = np.zeros(3 * n)
         viol = np.empty((n, 3))
         cand = None
         for attempt in range(4):
-            fill_bounds(t, it.stiffness, self._tilt_lo_flat, self._tilt_hi_flat,
-                        self._step_tilt, s_lo, self._s_hi, self._step_s, p_now,
-                        self._p_lo_flat, self._p_hi_flat, margin, qp.l, qp.u)
+            if attempt:
+                fill_bounds(t, it.stiffness, self._tilt_lo_flat, self._tilt_hi_flat,
+                            self._step_tilt, s_lo, self._s_hi, self._step_s, p_now,
+                            self._p_lo_flat, self._p_hi_flat, margin, qp.l, qp.u)
             sol = qp.solve()
             if not sol.ok:
                 return None

@@ -347,6 +347,48 @@ def candidate(tilts, dq, tilt_lo, tilt_hi, s, ds, s_lo, s_hi, coeffs, centre, ha
 
 
 @njit(cache=True)
+def clipped_start(tilts, s, tilt_lo, tilt_hi, s_lo, s_hi, coeffs, centre, half, p_lo, p_hi,
+                  tilts_out, s_out, bad_out):  # pragma: no cover - compiled
+    """A start clipped into the boxes (``np.clip``) and which modules leave the band there.
+
+    Args:
+        tilts: ``(N, 2)`` start tilts [rad].
+        s: ``(N,)`` start ``P_agr`` [bar].
+        tilt_lo: ``(N, 2)`` lower tilt limits [rad].
+        tilt_hi: ``(N, 2)`` upper tilt limits [rad].
+        s_lo: ``(N,)`` lower ``P_agr`` bounds [bar].
+        s_hi: ``(N,)`` upper ``P_agr`` bounds [bar].
+        coeffs: ``(N, 3, 6, 8)`` feed-forward coefficients (see :func:`ff_evaluate`).
+        centre: ``(N,)`` normalisation centres [bar].
+        half: ``(N,)`` normalisation half spans [bar].
+        p_lo: ``(N, 3)`` lowest pressures [bar].
+        p_hi: ``(N, 3)`` highest pressures [bar].
+        tilts_out: ``(N, 2)`` the clipped tilts [rad].
+        s_out: ``(N,)`` the clipped ``P_agr`` [bar].
+        bad_out: ``(N,)`` whether a bellows pressure of the module is outside the band.
+
+    Returns:
+        Whether any module is outside the band.
+    """
+    anybad = False
+    for k in range(s.shape[0]):
+        tx = _np_min(_np_max(tilts[k, 0], tilt_lo[k, 0]), tilt_hi[k, 0])
+        ty = _np_min(_np_max(tilts[k, 1], tilt_lo[k, 1]), tilt_hi[k, 1])
+        sk = _np_min(_np_max(s[k], s_lo[k]), s_hi[k])
+        tilts_out[k, 0] = tx
+        tilts_out[k, 1] = ty
+        s_out[k] = sk
+        bad = False
+        for b in range(3):
+            p = _pressure(coeffs, centre, half, k, b, tx, ty, sk)
+            if max(p - p_hi[k, b], p_lo[k, b] - p) > 0.0:
+                bad = True
+        bad_out[k] = bad
+        anybad = anybad or bad
+    return anybad
+
+
+@njit(cache=True)
 def toward_preference(tilts, stiffness, target, coeffs, centre, half, p_lo, p_hi,
                       out):  # pragma: no cover - compiled
     """Move every ``P_agr`` towards ``target`` as far as the bellows band allows.
@@ -427,9 +469,13 @@ def pressure_rows(dt, ds, ax):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def load_minimum(table, prm, top, base, tilts, tau_full, index, grid, max_sag, sag_out,
+def load_minimum(table, prm, top, base, tilts, tau_full, index, grid, max_sag,
                  out):  # pragma: no cover - compiled
-    """:func:`gravity_sag` and :func:`minimum_level` in one call.
+    """:func:`gravity_sag` followed by :func:`minimum_level`, scanning only what is needed.
+
+    The level search stops at the first level within ``max_sag``, so the sag of each module
+    is evaluated level by level up to there (the same arithmetic as :func:`gravity_sag`;
+    the result equals the two kernels' to the last bit).
 
     Args:
         table: ``(N, G, 3, 6)`` surface coefficients per level (:func:`surface_table`).
@@ -441,16 +487,59 @@ def load_minimum(table, prm, top, base, tilts, tau_full, index, grid, max_sag, s
         index: ``(N, 2)`` velocity index of each module's ``(alpha_x, alpha_y)``.
         grid: ``(N, G)`` increasing levels [bar].
         max_sag: Allowed sag [rad].
-        sag_out: ``(N, G)`` sag angles [rad].
-        out: ``(N,)`` smallest level within ``max_sag`` [bar].
+        out: ``(N,)`` smallest level within ``max_sag`` [bar] (``inf``: none).
     """
     n = tilts.shape[0]
-    tau = np.empty((n, 2))
-    for k in range(n):
-        tau[k, 0] = tau_full[index[k, 0]]
-        tau[k, 1] = tau_full[index[k, 1]]
-    gravity_sag(table, prm, top, base, tilts, tau, sag_out)
-    minimum_level(sag_out, grid, max_sag, out)
+    g = table.shape[1]
+    jxs = np.empty(3)
+    jys = np.empty(3)
+    a_k = np.empty(3)
+    b_k = np.empty(3)
+    for m in range(n):
+        t0 = tau_full[index[m, 0]]
+        t1 = tau_full[index[m, 1]]
+        sx = math.sin(tilts[m, 0])
+        cx = math.cos(tilts[m, 0])
+        sy = math.sin(tilts[m, 1])
+        cy = math.cos(tilts[m, 1])
+        ax = tilts[m, 0] * _DEG
+        ay = tilts[m, 1] * _DEG
+        basis = (1.0, ax, ay, ax * ax, ax * ay, ay * ay)
+        area = prm[m, _AREA]
+        for i in range(3):
+            z, jx, jy = _bellows_row(prm, top, base, m, i, sx, cx, sy, cy)
+            jxs[i] = jx
+            jys[i] = jy
+            volume = prm[m, _VOL] + area * max(z, 1e-3)
+            air = prm[m, _POLY_N] * area * area / volume
+            a_k[i] = _ATM_PA * air + prm[m, _MAT_K]
+            b_k[i] = 1e5 * (air + prm[m, _SLOPE])
+        out[m] = math.inf
+        prev = 0.0
+        for q in range(g):
+            kxx = prm[m, _BEND_K]
+            kyy = prm[m, _BEND_K]
+            kxy = 0.0
+            for i in range(3):
+                p = 0.0
+                for j in range(6):
+                    p += table[m, q, i, j] * basis[j]
+                k = a_k[i] + b_k[i] * max(p, 0.0)
+                kxx += k * jxs[i] * jxs[i]
+                kyy += k * jys[i] * jys[i]
+                kxy += k * jxs[i] * jys[i]
+            det = kxx * kyy - kxy * kxy
+            dx = (kyy * t0 - kxy * t1) / det
+            dy = (-kxy * t0 + kxx * t1) / det
+            sag = math.sqrt(dx * dx + dy * dy)
+            if sag <= max_sag:
+                if q == 0:
+                    out[m] = grid[m, 0]
+                else:
+                    frac = (prev - max_sag) / (prev - sag)
+                    out[m] = grid[m, q - 1] + frac * (grid[m, q] - grid[m, q - 1])
+                break
+            prev = sag
 
 
 @njit(cache=True)
@@ -627,3 +716,25 @@ def assemble_cost(jac, w, err, tilts, mu, reg, w_post2, c_s, px, p_dense,
         g[j] = 0.0
         k += 1
     return d, add
+
+
+@njit(cache=True)
+def prepare_step(coeffs, centre, half, tilts, s, jac, w, err, mu, reg, w_post2, c_s, px,
+                 p_dense, g, ax, p_now, dt, ds, tilt_lo, tilt_hi, step_tilt, s_lo, s_hi,
+                 step_s, p_lo, p_hi, margin, lower, upper):  # pragma: no cover - compiled
+    """Everything a resolver step writes into its QP before the solve, in one call.
+
+    :func:`ff_evaluate` with derivatives at the iterate, :func:`assemble_cost`,
+    :func:`pressure_rows` and :func:`fill_bounds` (see each for the arguments; ``tilts`` is
+    ``(N, 2)``, ``p_now`` ``(N, 3)``, the limits flat as :func:`fill_bounds` takes them).
+
+    Returns:
+        ``add`` of :func:`assemble_cost`.
+    """
+    ff_evaluate(coeffs, centre, half, tilts, s, True, p_now, dt, ds)
+    t = tilts.reshape(-1)
+    _, add = assemble_cost(jac, w, err, t, mu, reg, w_post2, c_s, px, p_dense, g)
+    pressure_rows(dt, ds, ax)
+    fill_bounds(t, s, tilt_lo, tilt_hi, step_tilt, s_lo, s_hi, step_s, p_now.reshape(-1),
+                p_lo, p_hi, margin, lower, upper)
+    return add

@@ -74,5 +74,5 @@ class LoadRule:
         load_minimum(self._table, self._prm, self._top, self._base,
                      np.ascontiguousarray(tilts_rad, dtype=float),
                      pin.computeGeneralizedGravity(self._model, self._data, q), self._index,
-                     self.grid_bar, self.max_sag_rad, self._sag, out)
+                     self.grid_bar, self.max_sag_rad, out)
         return out

@@ -196,6 +196,14 @@ class ResolverQP:
         self._hess = self._p_dense[:self.nt, :self.nt]
         return d, add
 
+    def cost_and_rows_written(self) -> None:
+        """Note that the cost, pressure rows and bounds were written in place (by a kernel).
+
+        The next OSQP solve then passes the new ``P`` and ``A`` (a new factorisation).
+        """
+        self._matrices_changed = True
+        self._hess = self._p_dense[:self.nt, :self.nt]
+
     def tilt_block(self) -> np.ndarray:
         """The tilt block ``H`` of the current cost (a view)."""
         return self._hess
