@@ -165,7 +165,7 @@ class PoseGoal(_GoalBase):
         phi = pin.log3(r_err)
         j_r = pin.Jlog3(r_err) @ jac6[3:]
         return ErrorTerm(np.concatenate((e_p, phi)), np.concatenate((j_p, j_r)),
-                         _POSITION_ROWS, float(np.sqrt(e_p @ e_p)), float(np.sqrt(phi @ phi)))
+                         _POSITION_ROWS, math.sqrt(e_p @ e_p), math.sqrt(phi @ phi))
 
     def orientation_error_rad(self, pose: pin.SE3) -> float:
         """Angle of the remaining rotation [rad]."""

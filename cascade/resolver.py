@@ -348,8 +348,10 @@ class Resolver:
             # The load minimum only ratchets up within a run: the problem stops changing
             # once the load is carried, and the final P_agr covers the final tilts' minimum.
             s_lo = np.empty(n)      # a new array: _Best and the next floor keep this one
-            load_ok = load_floor(self.load.minimum_bar(it.tilts, q), s_floor, self._s_hi,
-                                 it.stiffness, _LOAD_TOL_BAR, s_lo)
+            minimum = self.load.minimum_bar(it.tilts, q)
+            last_minimum = (it.tilts, minimum)   # the result reuses it at the same tilts
+            load_ok = load_floor(minimum, s_floor, self._s_hi, it.stiffness, _LOAD_TOL_BAR,
+                                 s_lo)
             s_floor = s_lo
             pos_err, ori_err = term.position_error_m, term.orientation_error_rad
             met = pos_err <= self._tol_pos and (ori_err is None or ori_err <= self._tol_ori)
@@ -406,7 +408,8 @@ class Resolver:
                                                np.clip(pref_in_range, s_lo, self._s_hi))
         return self._result(goal, it, pref, pos_err, ori_err, met, iterations,
                             (self.qp.solves - solves0,
-                             self.qp.unconstrained_steps - shortcuts0), failures, t_start)
+                             self.qp.unconstrained_steps - shortcuts0), failures, t_start,
+                            last_minimum[1] if last_minimum[0] is it.tilts else None)
 
     def _step(self, it: _Iterate, term: ErrorTerm, w: np.ndarray, werr: np.ndarray,
               s_lo: np.ndarray, mu: float) -> tuple[_Iterate, float] | None:
@@ -472,10 +475,12 @@ class Resolver:
 
     def _result(self, goal: Goal, it: _Iterate, pref: np.ndarray, pos_err: float,
                 ori_err: float | None, met: bool, iterations: int, solves: tuple[int, int],
-                failures: int, t_start: float) -> ResolverResult:
+                failures: int, t_start: float,
+                s_min: np.ndarray | None = None) -> ResolverResult:
         q = self.chain.model.tilts_to_q(it.tilts)
         pressures = self.ff.pressures(it.tilts, it.stiffness)
-        s_min = self.load.minimum_bar(it.tilts, q)
+        if s_min is None:   # not already evaluated at these tilts by the last iterate
+            s_min = self.load.minimum_bar(it.tilts, q)
         pin.framesForwardKinematics(self._model, self._data, q)
         pose = self._data.oMf[self._frame(goal.frame)]
         clamped = np.abs(it.stiffness - pref) > _STIFFNESS_TOL_BAR

@@ -156,7 +156,7 @@ class ResolverQP:
         self._s_diag = np.arange(self.nt, self.nx)
         self._x0 = np.zeros(self.nx)
         self._y0 = np.zeros(self.l.size)
-        self._dq = np.empty(self.nt)
+        self._zero_ds = np.zeros(n)
         ext = getattr(self._solver, "_solver", None)
         self._ext = ext if all(hasattr(ext, a) for a in (
             "update_data_vec", "update_data_mat", "solve", "info", "solution")) else None
@@ -250,7 +250,8 @@ class ResolverQP:
         if not tilt_step_feasible(dq, self._ax, self.l, self.u, n):
             return None
         self.unconstrained_steps += 1
-        return QPSolution(True, "unconstrained optimum", dq.reshape(n, 2), np.zeros(n), 0)
+        return QPSolution(True, "unconstrained optimum", dq.reshape(n, 2), self._zero_ds.copy(),
+                          0)
 
     def solve(self) -> QPSolution:
         """Solve with the current values.
