@@ -20,16 +20,30 @@ and ``K_i = 75`` near 1.2 s: the paper's "350 is fast, 75 is slow but does not o
 Design choices beyond the paper (each a :class:`FFvIConfig` field, measured on the twin
 with ``cascade experiment``):
 
-- ``integral_form``: eq. 11 read as ``"incremental"`` (default), ``u_I = int K_i(e_t) e_l
-  dt``: the gain scales each increment, so a gain change never rescales what was already
-  integrated (bumpless); or literally as ``"product"``, ``u_I = K_i(e_t) int e_l dt``,
-  where the integral accumulated at low gain during a transient is multiplied by up to
-  350/75 once the error is small. Both coincide for a constant gain.
-- ``response_time_s``: the integrand is the length error against the response the
-  feed-forward is expected to give on its own (the reference through a first-order lag,
-  0.1 s, the twin's measured feed-forward rise), not against the raw reference; the gain
-  still follows the raw ``e_t``. Integrating the plant's travel time after each step is
-  what makes a feed-forward plus integral overshoot.
+- ``response_time_s``: the integrator works on the length error against the response the
+  feed-forward is expected to give on its own (the reference through a first-order lag),
+  not against the raw reference: integrating the plant's travel after each step is what
+  makes a feed-forward plus integral overshoot. The time constant is identified from
+  open-loop data: first-order fits of the twin's feed-forward-only step responses (0.5 to
+  20 deg, both axes, both directions, P_agr 9 bar) give 0.14-0.24 s, median 0.18 s. It is
+  a trade-off, not a free choice: the integrator leaves the lag of the expected response
+  uncorrected when tracking (sine lag = tau), and integrates the plant's travel where the
+  expected response runs ahead of it (overshoot after large steps). Measured on the twin
+  (``cascade experiment``): 0.15 and 0.17 s overshoot the large step enough to settle
+  later than the PID on one transition; 0.2 s lags the sine by 0.2 s.
+- ``gain_error``: the ``e_t`` of the schedule is the error the integrator sees
+  (``"integrated"``, default: eq. 11 has one ``e`` in the gain and the integral), or the
+  raw reference error (``"reference"``, the default before). With the raw error the gain
+  is low during every transient and for a large residual, so it can never correct a
+  residual faster than a constant 350; with the integrated error the gain is 350 whenever
+  the module follows the expected response and falls only when it does not.
+- ``integral_form``: eq. 11 read literally as ``"product"`` (default), ``u_I = K_i(e_t)
+  int e_l dt``: while a large residual is being corrected the gain rises as the error
+  falls and scales up what was integrated, which is what makes the variable gain faster
+  than a constant 350 on a large residual (``cascade experiment gain``, case c); or
+  ``"incremental"``, ``u_I = int K_i(e_t) e_l dt``, where a gain change never rescales what
+  was already integrated (bumpless), and the variable gain lies between its two
+  constants. Both coincide for a constant gain.
 - ``zero_sum``: the common mode of the three increments is removed, so the integrators
   correct the tilt and leave the aggregate pressure at the stiffness request; a common
   mode made by saturation is kept (tilt first) until the next stiffness request, which
@@ -86,7 +100,7 @@ from modules.geometry import ModuleGeometry
 from modules.profile import ModuleProfile
 
 INTEGRAL_FORMS: tuple[str, ...] = ("incremental", "product")
-
+GAIN_ERRORS: tuple[str, ...] = ("integrated", "reference")
 
 
 @dataclass(frozen=True)
@@ -96,7 +110,8 @@ class FFvIConfig:
     Attributes:
         gain_schedule: ``K_i(e_t)`` [bar/(m s)] of the total tilt error [deg].
         integral_enabled: ``False`` gives the feed-forward alone (the paper's "I off").
-        integral_form: ``"incremental"`` or ``"product"`` (see the module docstring).
+        integral_form: ``"product"`` (eq. 11 literally) or ``"incremental"`` (see the
+            module docstring).
         ramp_shape: Shape of smooth stiffness transitions (see
             :mod:`modules.controllers.stiffness`).
         zero_sum: Remove the common mode of every integral increment, and drop the common
@@ -116,20 +131,28 @@ class FFvIConfig:
             expected response (a first-order filter of the reference), so it corrects the
             feed-forward's residual and not the plant's travel time (``None``: the raw
             reference, which winds the integrator up during every step).
+        gain_error: Which total tilt error [deg] the schedule sees: ``"integrated"`` (the
+            error against the expected response, the one integrated) or ``"reference"``
+            (the raw ``alpha_ref - alpha_measured``; also what ``"integrated"`` means
+            when ``response_time_s`` is ``None``).
     """
 
     gain_schedule: GainSchedule = field(default_factory=LinearGain)
     integral_enabled: bool = True
-    integral_form: str = "incremental"
+    integral_form: str = "product"
     ramp_shape: str = "minimum_jerk"
     zero_sum: bool = True
     limit_stiffness: bool = True
-    response_time_s: float | None = 0.1
+    response_time_s: float | None = 0.18
+    gain_error: str = "integrated"
 
     def __post_init__(self) -> None:
         if self.integral_form not in INTEGRAL_FORMS:
             raise InvalidInputError("integral_form", f"'{self.integral_form}' is not one of "
                                     f"{', '.join(INTEGRAL_FORMS)}")
+        if self.gain_error not in GAIN_ERRORS:
+            raise InvalidInputError("gain_error", f"'{self.gain_error}' is not one of "
+                                    f"{', '.join(GAIN_ERRORS)}")
         if self.ramp_shape not in RAMP_SHAPES:
             raise InvalidInputError("ramp_shape", f"'{self.ramp_shape}' is not one of "
                                     f"{', '.join(RAMP_SHAPES)}")
@@ -185,6 +208,7 @@ class FFvIController:
         self._flags_checked[CFG["check_feasible"]] = cfg.limit_stiffness
         self._blend_dt = math.nan
         self._blend = 0.0
+        self._expected = (0.0, 0.0)  # as floats; valid when state[8] is set
 
     # -- construction of the paper's configurations -------------------------------------------
     @classmethod
@@ -266,9 +290,23 @@ class FFvIController:
             drop_bar = (progress - self._dropped_fraction) * self._common_to_drop_bar
             self._dropped_fraction = progress
         e_t = math.hypot(rx - mx, ry - my)
-        gain = float(cfg.gain_schedule(e_t)) if cfg.integral_enabled else 0.0
-        if cfg.response_time_s is not None and dt != self._blend_dt:
-            self._blend_dt, self._blend = dt, 1.0 - math.exp(-dt / cfg.response_time_s)
+        e_gain = e_t
+        if cfg.response_time_s is not None:
+            if dt != self._blend_dt:
+                self._blend_dt, self._blend = dt, 1.0 - math.exp(-dt / cfg.response_time_s)
+            state = self._state
+            if state[8] == 0.0:
+                ex, ey = mx, my  # start where the module is
+                state[8] = 1.0
+            else:
+                ex, ey = self._expected
+            ex += self._blend * (rx - ex)
+            ey += self._blend * (ry - ey)
+            self._expected = (ex, ey)
+            state[6], state[7] = ex, ey
+            if cfg.gain_error == "integrated":
+                e_gain = math.hypot(ex - mx, ey - my)
+        gain = float(cfg.gain_schedule(e_gain)) if cfg.integral_enabled else 0.0
         # One fresh block per step: callers keep outputs (e.g. a command queued for the
         # next cycle), so they must not be overwritten by the next step.
         block = np.empty(OUT_SIZE)
@@ -278,13 +316,13 @@ class FFvIController:
             # The plain model: evaluated inside the compiled step, with the governor's
             # feasibility test there too; the governor's search only when it fails.
             level, spread = feedforward.level_and_spread(stiffness)
-            code = ffvi_step(rx, ry, mx, my, dt, gain, self._blend, drop_bar,
+            code = ffvi_step(rx, ry, mx, my, dt, gain, drop_bar,
                              feedforward.surface_at(level), spread, False, self._geometry,
                              self._flags_checked, self._state, block, saturated)
             if code == INFEASIBLE:
                 stiffness = self.governor(feedforward, ref, stiffness)
                 level, spread = feedforward.level_and_spread(stiffness)
-                ffvi_step(rx, ry, mx, my, dt, gain, self._blend, drop_bar,
+                ffvi_step(rx, ry, mx, my, dt, gain, drop_bar,
                           feedforward.surface_at(level), spread, False, self._geometry,
                           self._flags, self._state, block, saturated)
         else:
@@ -295,7 +333,7 @@ class FFvIController:
                 stiffness = self.governor(feedforward, ref, stiffness)
                 ff = feedforward(ref, stiffness)
             block[3:6] = ff
-            ffvi_step(rx, ry, mx, my, dt, gain, self._blend, drop_bar, _NO_SURFACE, 0.0, True,
+            ffvi_step(rx, ry, mx, my, dt, gain, drop_bar, _NO_SURFACE, 0.0, True,
                       self._geometry, self._flags, self._state, block, saturated)
         return ControllerOutput(
             pressures_bar=block[0:3],

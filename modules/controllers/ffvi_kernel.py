@@ -93,7 +93,7 @@ def feedforward_surface(surface, ax, ay, extra, out):  # pragma: no cover - comp
 
 
 @njit(cache=True)
-def ffvi_step(rx, ry, mx, my, dt, gain, blend, drop_bar, surface, extra, ff_given,
+def ffvi_step(rx, ry, mx, my, dt, gain, drop_bar, surface, extra, ff_given,
               geometry, config, state, out, saturated):  # pragma: no cover - compiled
     """One FFvI step of one module (see :meth:`FFvIController.update` for the method).
 
@@ -104,7 +104,6 @@ def ffvi_step(rx, ry, mx, my, dt, gain, blend, drop_bar, surface, extra, ff_give
         my: Measured tilt about y [deg].
         dt: Control period [s].
         gain: Integral gain of this step [bar/(m s)].
-        blend: Expected-response filter weight ``1 - exp(-dt / tau)`` (unused unfiltered).
         drop_bar: Common mode to remove from the correction in this step [bar].
         surface: ``(3, 6)`` feed-forward surface at the level, or unused if ``ff_given``.
         extra: Spread added to the surface's pressures [bar] (unused if ``ff_given``).
@@ -134,11 +133,7 @@ def ffvi_step(rx, ry, mx, my, dt, gain, blend, drop_bar, surface, extra, ff_give
     cry, sry = _trig(ry)
     cmx, smx = _trig(mx)
     cmy, smy = _trig(my)
-    if filtered:
-        if state[8] == 0.0:
-            state[6], state[7], state[8] = mx, my, 1.0  # start where the module is
-        state[6] += blend * (rx - state[6])
-        state[7] += blend * (ry - state[7])
+    if filtered:  # the expected response, advanced by the caller
         cex, sex = _trig(state[6])
         cey, sey = _trig(state[7])
     step0 = step1 = step2 = 0.0

@@ -9,12 +9,21 @@ linear schedule (eq. 14), in three cases:
   bar than the calibrated one's (``free_length_scale`` x 0.7), so the feed-forward leaves
   about 2.5 deg of residual (case c: small change, large residual).
 
-``variable`` is the default FFvI (incremental form); ``variable_product`` the same schedule
-with eq. 11 read literally (``K_i(e_t) int e dt``), measured for comparison.
+All gains share everything but the schedule (the integrand against the expected
+feed-forward response, anti-windup, zero-sum). ``variable`` is the default FFvI: eq. 11
+read literally, ``K_i(e) int e dt``, with ``e`` the error the integrator sees for both the
+gain and the integral. Two variants are measured for comparison, not checked:
+``variable_incremental`` (``int K_i(e) e dt``, same error) and ``variable_raw_gain``
+(incremental, gain from the raw reference error: the default before).
 
 Figures per case and gain: the largest overshoot of the two axes [deg] and the later
 settling time of the two axes [s], with the band 5 % of the step but at least
 ``MIN_BAND_DEG`` (below that the band is inside the sensor noise and the bellows' creep).
+
+Comparisons resolve what the experiment can resolve: overshoot to the potentiometers' ADC
+step (``OVERSHOOT_RESOLUTION_DEG``, 0.05 deg: the lab measures the response with them),
+settling to one control period (``SETTLING_RESOLUTION_S``, 0.01 s: the response is sampled
+at the control rate). Differences below these are ties, in both directions.
 """
 
 from __future__ import annotations
@@ -34,10 +43,20 @@ NAME = "gain"
 STIFFNESS_BAR = 9.0
 MIN_BAND_DEG = 0.2
 OVERSHOOT_LIMIT_DEG = 2.0
+#: Resolution of the overshoot comparison: the tilt sensors' ADC step [deg].
+OVERSHOOT_RESOLUTION_DEG = 0.05
+#: Resolution of the settling comparison: one control period at 100 Hz [s].
+SETTLING_RESOLUTION_S = 0.01
 RESIDUAL_BELLOWS_SCALE = 0.7
-#: name -> (schedule, integral form); ``variable_product`` is eq. 11 read literally.
-GAINS = {"ki350": (ConstantGain(350.0), "incremental"), "ki75": (ConstantGain(75.0), "incremental"),
-         "variable": (LinearGain(), "incremental"), "variable_product": (LinearGain(), "product")}
+#: name -> FFvIConfig fields beyond the defaults; the first three are checked.
+GAINS: dict[str, dict] = {
+    "ki350": {"gain_schedule": ConstantGain(350.0)},
+    "ki75": {"gain_schedule": ConstantGain(75.0)},
+    "variable": {"gain_schedule": LinearGain()},
+    "variable_incremental": {"gain_schedule": LinearGain(), "integral_form": "incremental"},
+    "variable_raw_gain": {"gain_schedule": LinearGain(), "integral_form": "incremental",
+                          "gain_error": "reference"},
+}
 CASES = {
     "large_step": ((-8.0, 10.0), (8.0, -10.0), False),
     "small_step": ((0.0, 0.0), (2.0, -2.0), False),
@@ -57,9 +76,7 @@ def run_case(setup: Setup, gain: str, case: str, warmup_s: float, hold_s: float,
              run_index: int, progress: Progress | None = None) -> tuple[LoopRecord, dict]:
     """One gain in one case; returns the step's record and its figures."""
     start, end, mismatched = CASES[case]
-    schedule, form = GAINS[gain]
-    ctrl = FFvIController(setup.model(), setup.profile, STIFFNESS_BAR,
-                          FFvIConfig(gain_schedule=schedule, integral_form=form))
+    ctrl = FFvIController(setup.model(), setup.profile, STIFFNESS_BAR, FFvIConfig(**GAINS[gain]))
     plant = residual_profile(setup.profile) if mismatched else setup.profile
     loop = setup.loop_for(ctrl, run_index, profile=plant)
     loop.run(warmup_s, lambda t: start, progress=scaled(progress, 0.0, 0.4))
@@ -90,7 +107,9 @@ def run(out_dir: Path, quick: bool = False, setup: Setup | None = None,
              f"bellows free-length gain x {RESIDUAL_BELLOWS_SCALE:g} against the calibrated model.",
              "Paper (Fig. 7): 350 overshoots in a) and b); 75 never overshoots but is slow, best "
              "in b); neither is satisfactory in c); the variable gain is satisfactory in all.",
-             f"Checks: {checks}."]
+             f"Checks (ties within {OVERSHOOT_RESOLUTION_DEG:g} deg overshoot, the sensors' ADC "
+             f"step, and {SETTLING_RESOLUTION_S:g} s settling, one control period): {checks}. "
+             "variable_incremental and variable_raw_gain are shown for comparison, not checked."]
     write_table(out_dir, NAME, "Constant vs variable integral gain",
                 ["case", "gain", "overshoot [deg]", "settling [s]", "IAE [deg s]"], rows, notes)
     _plot(out_dir / f"{NAME}.png", records)
@@ -119,8 +138,17 @@ def _plot(path: Path, records: dict[tuple[str, str], LoopRecord]) -> None:
     save_figure(fig, path)
 
 
-def _no_worse(a: dict, b: dict) -> bool:
-    return a["overshoot_deg"] <= b["overshoot_deg"] and a["settling_s"] <= b["settling_s"]
+def _not_worse(a: dict, b: dict) -> bool:
+    """``a`` is not resolvably worse than ``b`` in overshoot nor in settling."""
+    return (a["overshoot_deg"] <= b["overshoot_deg"] + OVERSHOOT_RESOLUTION_DEG
+            and a["settling_s"] <= b["settling_s"] + SETTLING_RESOLUTION_S)
+
+
+def _resolvably_better(a: dict, b: dict) -> bool:
+    """``a`` is not resolvably worse than ``b`` and resolvably better in one figure."""
+    return _not_worse(a, b) and (
+        a["overshoot_deg"] < b["overshoot_deg"] - OVERSHOOT_RESOLUTION_DEG
+        or a["settling_s"] < b["settling_s"] - SETTLING_RESOLUTION_S)
 
 
 def better_constant(by_gain: dict[str, dict]) -> str:
@@ -134,17 +162,17 @@ def better_constant(by_gain: dict[str, dict]) -> str:
 def check_targets(section: dict) -> dict[str, bool]:
     """The issue's acceptance checks on a ``gain`` summary section.
 
-    No worse: in each case the variable gain stays within the overshoot limit and settles
-    no later than the better constant gain. Strictly better than a constant gain: in some
-    case no worse on overshoot and settling and better on one of them.
+    No worse: in each case the variable gain stays within the overshoot limit and is not
+    resolvably worse than the better constant gain in overshoot or settling (resolutions
+    in the module docstring). Strictly better than each constant gain: for each, some case
+    where the variable gain is not resolvably worse in either figure and resolvably
+    better in one.
     """
     no_worse = all(
         by_gain["variable"]["overshoot_deg"] <= OVERSHOOT_LIMIT_DEG
-        and by_gain["variable"]["settling_s"] <= by_gain[better_constant(by_gain)]["settling_s"]
+        and _not_worse(by_gain["variable"], by_gain[better_constant(by_gain)])
         for by_gain in section.values())
-    strictly = {g: any(_no_worse(b["variable"], b[g]) and b["variable"] != b[g]
-                       and (b["variable"]["overshoot_deg"] < b[g]["overshoot_deg"]
-                            or b["variable"]["settling_s"] < b[g]["settling_s"])
-                       for b in section.values()) for g in ("ki350", "ki75")}
+    strictly = {g: any(_resolvably_better(b["variable"], b[g]) for b in section.values())
+                for g in ("ki350", "ki75")}
     return {"variable_no_worse_than_better_constant": bool(no_worse),
             "variable_strictly_better_than_each_somewhere": all(strictly.values())}

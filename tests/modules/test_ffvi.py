@@ -53,14 +53,14 @@ def test_anti_windup_keeps_every_command_in_range(make, form):
 @pytest.mark.parametrize("form", ["incremental", "product"])
 def test_no_windup_long_saturation_recovers_like_short(make, form):
     short, long = make(integral_form=form), make(integral_form=form)
-    saturate(short, 1.0)
+    saturate(short, 2.0)
     saturate(long, 30.0)
     ref = (2.0, -3.0)
     for _ in range(50):
         a = short.update(ref, ref, DT)
         b = long.update(ref, ref, DT)
-    # Equal up to the expected-response filter's memory of 1 s vs 30 s (e^-10 of the
-    # saturated step, ~1e-4 bar); windup would differ by bars.
+    # Equal up to the expected-response filter's memory of 2 s vs 30 s (e^-11 of the
+    # saturated step with tau 0.18 s, ~1e-4 bar); windup would differ by bars.
     np.testing.assert_allclose(a.pressures_bar, b.pressures_bar, atol=1e-3)
 
 
@@ -109,11 +109,22 @@ def test_zero_sum_leaves_the_aggregate_pressure(make):
 
 
 def test_gain_follows_the_schedule_and_stays_in_bounds(make):
-    ctrl = make()
+    ctrl = make(gain_error="reference")
     for measured in ((0.0, 0.0), (9.5, -9.0), (7.0, -8.0), (20.0, 20.0)):
         out = ctrl.update((8.0, -10.0), measured, DT)
         assert 75.0 <= out.gain <= 350.0
         assert out.gain == pytest.approx(LinearGain()(out.total_error_deg))
+    # Default: the schedule sees the error the integrator sees (against the expected
+    # response, which starts at the first measurement and follows the reference's lag).
+    ctrl = make()
+    tau = ctrl.config.response_time_s
+    expected = np.zeros(2)
+    for k, measured in enumerate(((0.0, 0.0), (9.5, -9.0), (7.0, -8.0), (20.0, 20.0))):
+        expected = np.asarray(measured) if k == 0 else expected
+        expected = expected + (1.0 - math.exp(-DT / tau)) * (np.array([8.0, -10.0]) - expected)
+        out = ctrl.update((8.0, -10.0), measured, DT)
+        assert 75.0 <= out.gain <= 350.0
+        assert out.gain == pytest.approx(LinearGain()(float(np.hypot(*(expected - measured)))))
     constant = make(gain_schedule=ConstantGain(350.0))
     assert constant.update((8.0, -10.0), (0.0, 0.0), DT).gain == 350.0
 
@@ -186,6 +197,7 @@ def test_invalid_inputs_rejected(make, ref, meas, dt):
 
 
 @pytest.mark.parametrize("config", [{"integral_form": "sum"}, {"ramp_shape": "square"},
+                                    {"gain_error": "filtered"},
                                     {"response_time_s": 0.0}, {"gain_schedule": 3.0}])
 def test_invalid_config_rejected(config):
     with pytest.raises(InvalidInputError):
@@ -194,7 +206,13 @@ def test_invalid_config_rejected(config):
 
 @pytest.mark.parametrize("form", ["incremental", "product"])
 def test_saturation_common_mode_is_kept_until_a_stiffness_request(make, form):
-    ctrl = make(integral_form=form)
+    # Common-mode bookkeeping, in the configuration this scenario was written for (the
+    # previous defaults: expected response 0.1 s, gain from the raw error). The measurement
+    # is faked equal to the reference (no plant): with the current defaults the unwinding
+    # after the saturation goes through the opposite limits, and the product form
+    # rescales the stored integral by 350/75 with no plant to answer (see
+    # test_product_form_gain_rise_stays_in_range), so little common mode is left to test.
+    ctrl = make(integral_form=form, response_time_s=0.1, gain_error="reference")
     saturate(ctrl, 2.0)
     ref = (2.0, -1.0)
     for _ in range(300):
@@ -209,6 +227,18 @@ def test_saturation_common_mode_is_kept_until_a_stiffness_request(make, form):
     assert not out.saturated.any()
     assert sums[-1] == pytest.approx(0.0, abs=1e-6)
     assert np.max(np.abs(np.diff(sums))) < abs(raised) / 20  # removed along the ramp
+
+
+def test_product_form_gain_rise_stays_in_range(make):
+    # After a saturation at low gain the product form's integral is rescaled when the gain
+    # rises; back-calculation keeps every command in range and stores nothing beyond it.
+    ctrl = make()
+    saturate(ctrl, 2.0)
+    for _ in range(300):
+        out = ctrl.update((2.0, -1.0), (2.0, -1.0), DT)
+        assert np.all(out.pressures_bar >= 0.0) and np.all(out.pressures_bar <= 5.0)
+    assert out.gain == 350.0
+    np.testing.assert_allclose(out.gain * ctrl.integral_m_s, out.correction_bar, atol=1e-9)
 
 
 @pytest.mark.parametrize("shape", ["minimum_jerk", "cosine", "linear"])
@@ -281,7 +311,10 @@ class _NumpyReference:
             lengths = c.length_error.lengths_m(np.stack([ref, meas]))
             e_int = lengths[0] - lengths[1]
         e_t = math.hypot(e_tilt[0], e_tilt[1])
-        gain = float(cfg.gain_schedule(e_t)) if cfg.integral_enabled else 0.0
+        e_gain = e_t
+        if cfg.response_time_s is not None and cfg.gain_error == "integrated":
+            e_gain = math.hypot(self.expected[0] - meas[0], self.expected[1] - meas[1])
+        gain = float(cfg.gain_schedule(e_gain)) if cfg.integral_enabled else 0.0
         p_max = c.pressure_max_bar
         if drop != 0.0:
             if cfg.integral_form == "incremental":
@@ -341,10 +374,12 @@ def _recorded_inputs(n: int = 1200) -> tuple[np.ndarray, np.ndarray]:
 
 
 @pytest.mark.parametrize("config", [
-    {}, {"integral_form": "product"}, {"response_time_s": None}, {"zero_sum": False},
+    {}, {"integral_form": "incremental"}, {"gain_error": "reference"},
+    {"integral_form": "incremental", "gain_error": "reference"},
+    {"response_time_s": None}, {"zero_sum": False},
     {"limit_stiffness": False}, {"integral_enabled": False},
     {"gain_schedule": ConstantGain(350.0)},
-    {"integral_form": "product", "response_time_s": None, "zero_sum": False}],
+    {"integral_form": "incremental", "response_time_s": None, "zero_sum": False}],
     ids=lambda c: ",".join(f"{k}={v}" for k, v in c.items()) or "default")
 @pytest.mark.parametrize("replaced_feedforward", [False, True], ids=["model", "replaced"])
 def test_update_equals_the_numpy_reference(make, config, replaced_feedforward):
