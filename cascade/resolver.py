@@ -201,7 +201,7 @@ class Resolver:
         pin.updateFramePlacement(self._model, self._data, frame)
         jac = pin.getFrameJacobian(self._model, self._data, frame,
                                    pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-        return q, self._data.oMf[frame], jac.take(self._q_of_tilt, axis=1)
+        return q, self._data.oMf[frame], jac[:, self._q_of_tilt]
 
     def _pressure_violation(self, pressures: np.ndarray) -> np.ndarray:
         return np.maximum(pressures - self._p_hi, self._p_lo - pressures)
