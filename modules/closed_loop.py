@@ -8,8 +8,9 @@ regulator time constant; the hold and the I/O delay (15 ms together) cost about 
 phase at the integral loop's crossover (about 4 rad/s with ``K_i = 350``). Commands go
 out through a zero-order hold; by default with one period of I/O delay, as a PLC writes
 its outputs at the end of the cycle in which it read the inputs. Measured on the step
-experiment (FFvI, sum of IAE over the four transitions): 17.5 / 14.3 / 13.5 / 13.1 deg s
-at 20 / 50 / 100 / 200 Hz, so 100 Hz is within 3 % of twice the rate and 20 Hz is not.
+experiment (FFvI defaults, sum of IAE over the four transitions): 20.0 / 16.3 / 15.5 /
+15.4 deg s at 20 / 50 / 100 / 200 Hz, so 100 Hz is within 1 % of twice the rate and 20 Hz
+is not.
 
 Each control period: read the potentiometers (noise, ADC steps), call
 ``controller.update``, queue the command, apply the command that is due, and advance the
