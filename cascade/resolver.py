@@ -162,6 +162,8 @@ class Resolver:
         self._p_now = np.empty((n, 3))
         self._dp_dtilt = np.empty((n, 3, 2))
         self._dp_ds = np.empty((n, 3))
+        self._margin = np.empty(3 * n)
+        self._viol = np.empty((n, 3))
 
     # -- limits (read-only views) -------------------------------------------------------------
     @property
@@ -268,16 +270,16 @@ class Resolver:
         t = tilts.reshape(-1)
         return float(werr @ werr + self._w_post2 * (t @ t))
 
-    def _toward_preference(self, tilts: np.ndarray, stiffness: np.ndarray,
-                           target: np.ndarray) -> np.ndarray:
-        """Move every ``P_agr`` towards ``target`` as far as the bellows band allows.
+    def _toward_preference(self, tilts: np.ndarray, stiffness: np.ndarray, wanted: np.ndarray,
+                           lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """Move every ``P_agr`` towards ``clip(wanted, lo, hi)`` as far as the band allows.
 
         Per module (its pressures depend on its own tilt and ``P_agr`` only) the largest
         fraction of the way in ``1, 1/2, ..., 1/64`` whose pressures stay in the band.
         """
         out = np.empty(self.module_count)
         ff = self.ff
-        toward_preference(tilts, stiffness, target, ff.coefficients, ff.centre_bar,
+        toward_preference(tilts, stiffness, wanted, lo, hi, ff.coefficients, ff.centre_bar,
                           ff.half_span_bar, self._p_lo, self._p_hi, out)
         return out
 
@@ -392,9 +394,8 @@ class Resolver:
                 prev = None
                 continue
             cand, predicted = step
-            cand.stiffness = self._toward_preference(
-                cand.tilts, cand.stiffness, np.minimum(np.maximum(pref_in_range, s_lo),
-                                                       self._s_hi))
+            cand.stiffness = self._toward_preference(cand.tilts, cand.stiffness,
+                                                     pref_in_range, s_lo, self._s_hi)
             # A step that raised P_agr to the load minimum restores feasibility: the bellows
             # band at the higher P_agr may force tilts away from the goal, so it is not
             # judged by the merit.
@@ -404,8 +405,8 @@ class Resolver:
             it, pos_err, ori_err, s_lo = best.iterate, best.pos_err, best.ori_err, best.s_lo
         # The goal is as good as it gets: settle every P_agr as close to its request as the
         # band allows at the final tilts (the goal does not depend on P_agr).
-        it.stiffness = self._toward_preference(it.tilts, it.stiffness,
-                                               np.clip(pref_in_range, s_lo, self._s_hi))
+        it.stiffness = self._toward_preference(it.tilts, it.stiffness, pref_in_range, s_lo,
+                                               self._s_hi)
         return self._result(goal, it, pref, pos_err, ori_err, met, iterations,
                             (self.qp.solves - solves0,
                              self.qp.unconstrained_steps - shortcuts0), failures, t_start,
@@ -421,7 +422,8 @@ class Resolver:
         """
         n, nt, qp, ff = self.module_count, 2 * self.module_count, self.qp, self.ff
         t = it.tilts.reshape(-1)
-        p_now, margin = self._p_now, np.zeros(3 * n)
+        p_now, margin = self._p_now, self._margin
+        margin[:] = 0.0
         # Linearise the model, build the cost, the pressure rows and the bounds in one call.
         add = prepare_step(ff.coefficients, ff.centre_bar, ff.half_span_bar, it.tilts,
                            it.stiffness, np.ascontiguousarray(term.jacobian), w, term.error, mu,
@@ -432,7 +434,7 @@ class Resolver:
         qp.cost_and_rows_written()
         g_t = qp.g[:nt].copy()
         p_now = p_now.reshape(-1)
-        viol = np.empty((n, 3))
+        viol = self._viol
         cand = None
         for attempt in range(4):
             if attempt:

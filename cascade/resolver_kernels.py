@@ -389,18 +389,21 @@ def clipped_start(tilts, s, tilt_lo, tilt_hi, s_lo, s_hi, coeffs, centre, half, 
 
 
 @njit(cache=True)
-def toward_preference(tilts, stiffness, target, coeffs, centre, half, p_lo, p_hi,
+def toward_preference(tilts, stiffness, wanted, lo, hi, coeffs, centre, half, p_lo, p_hi,
                       out):  # pragma: no cover - compiled
     """Move every ``P_agr`` towards ``target`` as far as the bellows band allows.
 
-    Per module (its pressures depend on its own tilt and ``P_agr`` only) the largest
-    fraction of the way in ``1, 1/2, ..., 1/64`` whose pressures stay in the band; a module
-    within ``1e-12`` bar of its target, or with no such fraction, keeps its ``P_agr``.
+    The target is ``wanted`` clipped into ``[lo, hi]`` (as ``np.clip``). Per module (its
+    pressures depend on its own tilt and ``P_agr`` only) the largest fraction of the way in
+    ``1, 1/2, ..., 1/64`` whose pressures stay in the band; a module within ``1e-12`` bar of
+    its target, or with no such fraction, keeps its ``P_agr``.
 
     Args:
         tilts: ``(N, 2)`` tilts [rad].
         stiffness: ``(N,)`` current ``P_agr`` [bar].
-        target: ``(N,)`` wanted ``P_agr`` [bar].
+        wanted: ``(N,)`` wanted ``P_agr`` [bar].
+        lo: ``(N,)`` lowest target [bar].
+        hi: ``(N,)`` highest target [bar].
         coeffs: ``(N, 3, 6, 8)`` feed-forward coefficients (see :func:`ff_evaluate`).
         centre: ``(N,)`` normalisation centres [bar].
         half: ``(N,)`` normalisation half spans [bar].
@@ -410,11 +413,12 @@ def toward_preference(tilts, stiffness, target, coeffs, centre, half, p_lo, p_hi
     """
     for k in range(stiffness.shape[0]):
         out[k] = stiffness[k]
-        if not abs(target[k] - stiffness[k]) > 1e-12:
+        target = _np_min(_np_max(wanted[k], lo[k]), hi[k])
+        if not abs(target - stiffness[k]) > 1e-12:
             continue
         frac = 1.0
         for _ in range(7):
-            trial = stiffness[k] + frac * (target[k] - stiffness[k])
+            trial = stiffness[k] + frac * (target - stiffness[k])
             ok = True
             for b in range(3):
                 p = _pressure(coeffs, centre, half, k, b, tilts[k, 0], tilts[k, 1], trial)
