@@ -83,7 +83,8 @@ def sample_feasible_targets(resolver: Resolver, rng: np.random.Generator | None 
     Tilts are drawn uniformly from ``spread`` times each calibrated range (or placed at the
     given ``fractions`` of it); a module for which no ``P_agr`` level of the load rule's grid
     satisfies the bellows band and the load minimum has its tilts shrunk by 0.7 and the
-    search repeats (the load depends on every tilt).
+    search repeats (the load depends on every tilt); a set that fails a coupled limit has
+    all its tilts shrunk.
 
     Args:
         resolver: The resolver whose limits apply.
@@ -123,8 +124,14 @@ def sample_feasible_targets(resolver: Resolver, rng: np.random.Generator | None 
                 s[k] = levels[np.argmin(np.abs(levels - pref[k]))]
             else:
                 s[k] = levels[rng.integers(levels.size)]
-        if not bad.any() and check_targets(resolver, tilts, s).ok():
-            return tilts, s
+        if not bad.any():
+            if check_targets(resolver, tilts, s).ok():
+                return tilts, s
+            bad[:] = True  # a coupled limit fails: shrink every module
+        elif np.any(s_min[bad] > np.array([g.max() for g in grid])[bad]):
+            # Overloaded: the load minimum of a module depends on the tilts of the whole
+            # chain above it, so shrinking that module alone would not help.
+            bad[:] = True
         tilts = np.where(bad[:, None], 0.7 * tilts, tilts)
     raise RuntimeError("no feasible targets found; the limits leave no room")
 
