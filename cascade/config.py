@@ -143,7 +143,9 @@ class ResolverWeights(BaseModel):
         stiffness_step: Cost ``c`` of a ``P_agr`` step relative to ``d`` [1/bar^2]. The
             preference for each module's requested stiffness is not traded against the
             goal: after every step each ``P_agr`` moves towards its request as far as the
-            bellows band and the load rule allow.
+            bellows band and the load rule allow. Keep it small: a goal that needs a module
+            softer than requested (its bellows band binds at the requested P_agr) otherwise
+            stalls short of the tolerance (1e-3 left a corner goal at 0.06 mm).
     """
 
     model_config = _STRICT
@@ -153,7 +155,7 @@ class ResolverWeights(BaseModel):
     damping: float = Field(default=1e-3, ge=0.0)
     regularisation: float = Field(default=1e-7, gt=0.0, lt=1.0)
     posture_per_rad: float = Field(default=1e-5, ge=0.0)
-    stiffness_step: float = Field(default=1e-3, gt=0.0)
+    stiffness_step: float = Field(default=1e-6, gt=0.0)
 
 
 class ResolverLimits(BaseModel):

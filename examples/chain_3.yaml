@@ -17,7 +17,7 @@ resolver:
     damping: 0.001
     regularisation: 1.0e-7
     posture_per_rad: 1.0e-5
-    stiffness_step: 0.001
+    stiffness_step: 1.0e-6
   limits:
     max_step_tilt_deg: 6.0
     max_step_stiffness_bar: 3.0
