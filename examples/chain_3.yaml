@@ -26,8 +26,8 @@ resolver:
     max_gravity_sag_deg: 2.0
   position_tolerance_mm: 0.01
   orientation_tolerance_deg: 0.005
-  max_iterations: 150
-  restarts: 10             # restarts from other starts when stalled short of the goal
+  max_iterations: 300
+  restarts: 30             # restarts from other starts when stalled short of the goal
   restart_below_mm: 5.0    # ... but only if the residual is below this
   restart_below_deg: 2.0
 tool_offset_m: [0.0, 0.0, 0.0]
