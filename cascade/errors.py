@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from modules.errors import DataFileError
+
 
 class CascadeError(Exception):
     """Root of every error raised by the ``cascade`` package."""
@@ -26,25 +28,8 @@ class ConfigError(CascadeError, ValueError):
         super().__init__(f"{where}: {field}: {reason}" if field else f"{where}: {reason}")
 
 
-class InputFileError(CascadeError, ValueError):
-    """A data file (point cloud, reference table) is missing or malformed.
+class InputFileError(CascadeError, DataFileError):
+    """A cascade-level data file (e.g. a run log) is missing or malformed.
 
-    Attributes:
-        file: Path of the file.
-        row: 1-based row in the file (``None`` when the whole file is at fault).
-        column: Column name (``None`` when not column-specific).
-        reason: What is wrong.
+    Same attributes as :class:`modules.errors.DataFileError` (file, row, column, reason).
     """
-
-    def __init__(self, file: str, reason: str, row: int | None = None,
-                 column: str | None = None) -> None:
-        self.file = file
-        self.row = row
-        self.column = column
-        self.reason = reason
-        where = file
-        if row is not None:
-            where += f":{row}"
-        if column is not None:
-            where += f" column '{column}'"
-        super().__init__(f"{where}: {reason}")

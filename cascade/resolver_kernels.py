@@ -18,11 +18,10 @@ import math
 import numpy as np
 from numba import njit
 
-from modules.kernels import COL
+from modules.kernels import COL, bellows_row
 
 _DEG = 180.0 / math.pi
 _ATM_PA = 101_325.0
-_H1, _H2, _FIT = COL["h1_m"], COL["h2_m"], COL["fitting_m"]
 _AREA, _SLOPE, _VOL = COL["area_m2"], COL["area_slope"], COL["tube_volume_m3"]
 _POLY_N, _MAT_K, _BEND_K = COL["polytropic_n"], COL["material_k"], COL["bending_k"]
 
@@ -80,23 +79,6 @@ def ff_evaluate(coeffs, centre, half, tilts, p_agr, with_derivatives, p_out, dt_
 
 
 @njit(cache=True)
-def _bellows_row(prm, top, base, m, i, sx, cx, sy, cy):  # pragma: no cover - compiled
-    h1 = prm[m, _H1]
-    h2 = prm[m, _H2]
-    bx = top[m, i, 0]
-    by = top[m, i, 1]
-    rx_y = cx * by - sx * h2
-    rx_z = sx * by + cx * h2
-    dx = cy * bx + sy * rx_z - base[m, i, 0]
-    dy = rx_y - base[m, i, 1]
-    dz = h1 - sy * bx + cy * rx_z - base[m, i, 2]
-    length = math.sqrt(dx * dx + dy * dy + dz * dz)
-    jx = (dx * sy * rx_y - dy * rx_z + dz * cy * rx_y) / length
-    jy = (dx * (-sy * bx + cy * rx_z) + dz * (-cy * bx - sy * rx_z)) / length
-    return length - prm[m, _FIT], jx, jy
-
-
-@njit(cache=True)
 def surface_table(coeffs, centre, half, p_agr_grid, out):  # pragma: no cover - compiled
     """Surface coefficients of every module's model at each level of a grid.
 
@@ -149,7 +131,7 @@ def gravity_sag(table, prm, top, base, tilts, tau, sag_out):  # pragma: no cover
         b_k = [0.0, 0.0, 0.0]
         area = prm[m, _AREA]
         for i in range(3):
-            z, jx, jy = _bellows_row(prm, top, base, m, i, sx, cx, sy, cy)
+            z, jx, jy = bellows_row(prm, top, base, m, i, sx, cx, sy, cy)
             jxs[i] = jx
             jys[i] = jy
             volume = prm[m, _VOL] + area * max(z, 1e-3)
@@ -511,7 +493,7 @@ def load_minimum(table, prm, top, base, tilts, tau_full, index, grid, max_sag,
         basis = (1.0, ax, ay, ax * ax, ax * ay, ay * ay)
         area = prm[m, _AREA]
         for i in range(3):
-            z, jx, jy = _bellows_row(prm, top, base, m, i, sx, cx, sy, cy)
+            z, jx, jy = bellows_row(prm, top, base, m, i, sx, cx, sy, cy)
             jxs[i] = jx
             jys[i] = jy
             volume = prm[m, _VOL] + area * max(z, 1e-3)

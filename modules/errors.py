@@ -47,3 +47,29 @@ class UnknownProfileError(ModuleError, KeyError):
 
     def __str__(self) -> str:  # KeyError would quote the message
         return self.args[0]
+
+
+class DataFileError(ModuleError, ValueError):
+    """A data file (point cloud, reference table) is missing or malformed.
+
+    :class:`cascade.errors.InputFileError` derives from it for the cascade level's files.
+
+    Attributes:
+        file: Path of the file (or the option, e.g. ``--columns``).
+        row: 1-based row in the file (``None`` when the whole file is at fault).
+        column: Column name (``None`` when not column-specific).
+        reason: What is wrong.
+    """
+
+    def __init__(self, file: str, reason: str, row: int | None = None,
+                 column: str | None = None) -> None:
+        self.file = file
+        self.row = row
+        self.column = column
+        self.reason = reason
+        where = file
+        if row is not None:
+            where += f":{row}"
+        if column is not None:
+            where += f" column '{column}'"
+        super().__init__(f"{where}: {reason}")

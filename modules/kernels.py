@@ -30,6 +30,29 @@ COL = {name: i for i, name in enumerate(PARAM_COLUMNS)}
 
 
 @njit(cache=True)
+def bellows_row(prm, top, base, m, i, sx, cx, sy, cy):  # pragma: no cover - compiled
+    """Height ``z`` [m] and ``dz/d(alpha_x, alpha_y)`` [m/rad] of bellows ``i`` of module ``m``.
+
+    ``sx, cx, sy, cy`` are the sines and cosines of the module's tilts; ``prm``, ``top`` and
+    ``base`` as in :func:`bellows_torques`. The one compiled copy of eq. 1 and its Jacobian
+    (the resolver's kernels call it too).
+    """
+    h1 = prm[m, 0]
+    h2 = prm[m, 1]
+    bx = top[m, i, 0]
+    by = top[m, i, 1]
+    rx_y = cx * by - sx * h2
+    rx_z = sx * by + cx * h2
+    dx = cy * bx + sy * rx_z - base[m, i, 0]
+    dy = rx_y - base[m, i, 1]
+    dz = h1 - sy * bx + cy * rx_z - base[m, i, 2]
+    length = math.sqrt(dx * dx + dy * dy + dz * dz)
+    jx = (dx * sy * rx_y - dy * rx_z + dz * cy * rx_y) / length
+    jy = (dx * (-sy * bx + cy * rx_z) + dz * (-cy * bx - sy * rx_z)) / length
+    return length - prm[m, 2], jx, jy
+
+
+@njit(cache=True)
 def bellows_torques(tilts, rates, pressure, slider, creep, creep_gain, prm, top, base,
                     update_state, tau_out, force_out):  # pragma: no cover - compiled
     """Joint torques of every module from its bellows and joint elements.
@@ -57,22 +80,10 @@ def bellows_torques(tilts, rates, pressure, slider, creep, creep_gain, prm, top,
         cx = math.cos(ax)
         sy = math.sin(ay)
         cy = math.cos(ay)
-        h1 = prm[m, 0]
-        h2 = prm[m, 1]
         tx = 0.0
         ty = 0.0
         for i in range(3):
-            bx = top[m, i, 0]
-            by = top[m, i, 1]
-            rx_y = cx * by - sx * h2
-            rx_z = sx * by + cx * h2
-            dx = cy * bx + sy * rx_z - base[m, i, 0]
-            dy = rx_y - base[m, i, 1]
-            dz = h1 - sy * bx + cy * rx_z - base[m, i, 2]
-            length = math.sqrt(dx * dx + dy * dy + dz * dz)
-            jx = (dx * sy * rx_y - dy * rx_z + dz * cy * rx_y) / length
-            jy = (dx * (-sy * bx + cy * rx_z) + dz * (-cy * bx - sy * rx_z)) / length
-            z = length - prm[m, 2]
+            z, jx, jy = bellows_row(prm, top, base, m, i, sx, cx, sy, cy)
             z_rate = jx * rates[m, 0] + jy * rates[m, 1]
             p = pressure[m, i]
             z_free = (prm[m, 6] + prm[m, 7] * ((prm[m, 3] * p + prm[m, 4]) * p + prm[m, 5]) * p)

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from modules.errors import ModuleError
+from modules.errors import DataFileError
 
 COLUMN_NAMES = ("alpha_x_deg", "alpha_y_deg", "p1_bar", "p2_bar", "p3_bar")
 SKIP = "skip"
@@ -28,33 +28,6 @@ DEFAULT_COLUMNS = COLUMN_NAMES
 PRESSURE_LIMITS_BAR = (0.0, 7.0)
 TILT_LIMIT_DEG = 90.0
 _MAX_LISTED = 10
-
-
-class DataFileError(ModuleError, ValueError):
-    """A data file (point cloud, reference table) is missing or malformed.
-
-    The module-level twin of :class:`cascade.errors.DataFileError` (same attributes):
-    ``modules`` may not import from ``cascade``.
-
-    Attributes:
-        file: Path of the file (or the option, e.g. ``--columns``).
-        row: 1-based row in the file (``None`` when the whole file is at fault).
-        column: Column name (``None`` when not column-specific).
-        reason: What is wrong.
-    """
-
-    def __init__(self, file: str, reason: str, row: int | None = None,
-                 column: str | None = None) -> None:
-        self.file = file
-        self.row = row
-        self.column = column
-        self.reason = reason
-        where = file
-        if row is not None:
-            where += f":{row}"
-        if column is not None:
-            where += f" column '{column}'"
-        super().__init__(f"{where}: {reason}")
 
 
 @dataclass(frozen=True)
