@@ -98,6 +98,45 @@ def surface_table(coeffs, centre, half, p_agr_grid, out):  # pragma: no cover - 
 
 
 @njit(cache=True)
+def _module_stiffness_terms(prm, top, base, tilts, m, jxs, jys, a_k, b_k):  # pragma: no cover
+    """Length Jacobian rows and ``k(P) = a + b P`` [N/m] of module ``m``'s bellows."""
+    sx = math.sin(tilts[m, 0])
+    cx = math.cos(tilts[m, 0])
+    sy = math.sin(tilts[m, 1])
+    cy = math.cos(tilts[m, 1])
+    area = prm[m, _AREA]
+    for i in range(3):
+        z, jx, jy = bellows_row(prm, top, base, m, i, sx, cx, sy, cy)
+        jxs[i] = jx
+        jys[i] = jy
+        volume = prm[m, _VOL] + area * max(z, 1e-3)
+        air = prm[m, _POLY_N] * area * area / volume
+        # k(P) = a + b P [N/m], P gauge [bar] (eq. 8 with the rubber in parallel).
+        a_k[i] = _ATM_PA * air + prm[m, _MAT_K]
+        b_k[i] = 1e5 * (air + prm[m, _SLOPE])
+
+
+@njit(cache=True)
+def _level_sag(table, prm, m, q, basis, jxs, jys, a_k, b_k, t0, t1):  # pragma: no cover
+    """``|K^-1 tau|`` [rad] of module ``m`` at level ``q`` of the surface table."""
+    kxx = prm[m, _BEND_K]
+    kyy = prm[m, _BEND_K]
+    kxy = 0.0
+    for i in range(3):
+        p = 0.0
+        for j in range(6):
+            p += table[m, q, i, j] * basis[j]
+        k = a_k[i] + b_k[i] * max(p, 0.0)
+        kxx += k * jxs[i] * jxs[i]
+        kyy += k * jys[i] * jys[i]
+        kxy += k * jxs[i] * jys[i]
+    det = kxx * kyy - kxy * kxy
+    dx = (kyy * t0 - kxy * t1) / det
+    dy = (-kxy * t0 + kxx * t1) / det
+    return math.sqrt(dx * dx + dy * dy)
+
+
+@njit(cache=True)
 def gravity_sag(table, prm, top, base, tilts, tau, sag_out):  # pragma: no cover - compiled
     """Static sag ``|K(P_agr)^-1 tau|`` of every module at each level of a grid.
 
@@ -117,44 +156,18 @@ def gravity_sag(table, prm, top, base, tilts, tau, sag_out):  # pragma: no cover
     """
     n = tilts.shape[0]
     g = table.shape[1]
+    jxs = np.empty(3)
+    jys = np.empty(3)
+    a_k = np.empty(3)
+    b_k = np.empty(3)
     for m in range(n):
-        sx = math.sin(tilts[m, 0])
-        cx = math.cos(tilts[m, 0])
-        sy = math.sin(tilts[m, 1])
-        cy = math.cos(tilts[m, 1])
+        _module_stiffness_terms(prm, top, base, tilts, m, jxs, jys, a_k, b_k)
         ax = tilts[m, 0] * _DEG
         ay = tilts[m, 1] * _DEG
         basis = (1.0, ax, ay, ax * ax, ax * ay, ay * ay)
-        jxs = [0.0, 0.0, 0.0]
-        jys = [0.0, 0.0, 0.0]
-        a_k = [0.0, 0.0, 0.0]
-        b_k = [0.0, 0.0, 0.0]
-        area = prm[m, _AREA]
-        for i in range(3):
-            z, jx, jy = bellows_row(prm, top, base, m, i, sx, cx, sy, cy)
-            jxs[i] = jx
-            jys[i] = jy
-            volume = prm[m, _VOL] + area * max(z, 1e-3)
-            air = prm[m, _POLY_N] * area * area / volume
-            # k(P) = a + b P [N/m], P gauge [bar] (eq. 8 with the rubber in parallel).
-            a_k[i] = _ATM_PA * air + prm[m, _MAT_K]
-            b_k[i] = 1e5 * (air + prm[m, _SLOPE])
         for q in range(g):
-            kxx = prm[m, _BEND_K]
-            kyy = prm[m, _BEND_K]
-            kxy = 0.0
-            for i in range(3):
-                p = 0.0
-                for j in range(6):
-                    p += table[m, q, i, j] * basis[j]
-                k = a_k[i] + b_k[i] * max(p, 0.0)
-                kxx += k * jxs[i] * jxs[i]
-                kyy += k * jys[i] * jys[i]
-                kxy += k * jxs[i] * jys[i]
-            det = kxx * kyy - kxy * kxy
-            dx = (kyy * tau[m, 0] - kxy * tau[m, 1]) / det
-            dy = (-kxy * tau[m, 0] + kxx * tau[m, 1]) / det
-            sag_out[m, q] = math.sqrt(dx * dx + dy * dy)
+            sag_out[m, q] = _level_sag(table, prm, m, q, basis, jxs, jys, a_k, b_k,
+                                       tau[m, 0], tau[m, 1])
 
 
 @njit(cache=True)
@@ -484,40 +497,14 @@ def load_minimum(table, prm, top, base, tilts, tau_full, index, grid, max_sag,
     for m in range(n):
         t0 = tau_full[index[m, 0]]
         t1 = tau_full[index[m, 1]]
-        sx = math.sin(tilts[m, 0])
-        cx = math.cos(tilts[m, 0])
-        sy = math.sin(tilts[m, 1])
-        cy = math.cos(tilts[m, 1])
+        _module_stiffness_terms(prm, top, base, tilts, m, jxs, jys, a_k, b_k)
         ax = tilts[m, 0] * _DEG
         ay = tilts[m, 1] * _DEG
         basis = (1.0, ax, ay, ax * ax, ax * ay, ay * ay)
-        area = prm[m, _AREA]
-        for i in range(3):
-            z, jx, jy = bellows_row(prm, top, base, m, i, sx, cx, sy, cy)
-            jxs[i] = jx
-            jys[i] = jy
-            volume = prm[m, _VOL] + area * max(z, 1e-3)
-            air = prm[m, _POLY_N] * area * area / volume
-            a_k[i] = _ATM_PA * air + prm[m, _MAT_K]
-            b_k[i] = 1e5 * (air + prm[m, _SLOPE])
         out[m] = math.inf
         prev = 0.0
         for q in range(g):
-            kxx = prm[m, _BEND_K]
-            kyy = prm[m, _BEND_K]
-            kxy = 0.0
-            for i in range(3):
-                p = 0.0
-                for j in range(6):
-                    p += table[m, q, i, j] * basis[j]
-                k = a_k[i] + b_k[i] * max(p, 0.0)
-                kxx += k * jxs[i] * jxs[i]
-                kyy += k * jys[i] * jys[i]
-                kxy += k * jxs[i] * jys[i]
-            det = kxx * kyy - kxy * kxy
-            dx = (kyy * t0 - kxy * t1) / det
-            dy = (-kxy * t0 + kxx * t1) / det
-            sag = math.sqrt(dx * dx + dy * dy)
+            sag = _level_sag(table, prm, m, q, basis, jxs, jys, a_k, b_k, t0, t1)
             if sag <= max_sag:
                 if q == 0:
                     out[m] = grid[m, 0]
