@@ -58,10 +58,10 @@ def exit_on_sigterm() -> None:
 
 
 def load_chain_config(path: Path | None):
-    """The config at ``path`` or the built-in default."""
-    from cascade.config import default_config, load_config
+    """The config at ``path`` (a YAML file or ``default``), or the built-in default."""
+    from cascade.config import config_from_argument, default_config
 
-    return default_config() if path is None else load_config(path)
+    return default_config() if path is None else config_from_argument(path)
 
 
 def run_demo_command(args: argparse.Namespace) -> int:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import math
 
+from cascade.cli.goal_args import add_goal_arguments, goal_from_args
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``resolve``."""
@@ -14,30 +16,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "with the bellows pressures the feed-forward models predict. With no "
                     "--rpy-deg or --axis the goal is position only.")
     parser.add_argument("config", help="chain YAML, or 'default' for the built-in 3 modules")
-    parser.add_argument("--pose", type=float, nargs=3, metavar=("X", "Y", "Z"), required=True,
-                        help="tip position in the world [m]")
-    group = parser.add_mutually_exclusive_group()
-    group.add_argument("--rpy-deg", type=float, nargs=3, metavar=("R", "P", "Y"),
-                       help="tip orientation, fixed-axis roll-pitch-yaw [deg]")
-    group.add_argument("--axis", type=float, nargs=3, metavar=("X", "Y", "Z"),
-                       help="direction the tool z axis should point to")
+    add_goal_arguments(parser)
     parser.add_argument("--stiffness-bar", type=float, nargs="+", metavar="BAR",
                         help="requested P_agr per module (default: the config's) [bar]")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(func=run_resolve)
-
-
-def make_goal(args: argparse.Namespace):  # noqa: ANN201 - a Goal
-    """The goal the options describe."""
-    from cascade.goals import AxisGoal, PoseGoal, PositionGoal
-
-    stiffness = None if args.stiffness_bar is None else tuple(args.stiffness_bar)
-    if args.rpy_deg is not None:
-        return PoseGoal.from_rpy(tuple(args.pose), tuple(math.radians(a) for a in args.rpy_deg),
-                                 stiffness_bar=stiffness)
-    if args.axis is not None:
-        return AxisGoal(tuple(args.pose), axis=tuple(args.axis), stiffness_bar=stiffness)
-    return PositionGoal(tuple(args.pose), stiffness_bar=stiffness)
 
 
 def result_dict(result) -> dict:  # noqa: ANN001 - a ResolverResult
@@ -66,7 +49,7 @@ def run_resolve(args: argparse.Namespace) -> int:
     from cascade.resolver import Resolver
 
     resolver = Resolver(build_chain(config_from_argument(args.config)))
-    result = resolver.solve(make_goal(args))
+    result = resolver.solve(goal_from_args(args))
     out = result_dict(result)
     if args.json:
         print_json(out)

@@ -7,6 +7,7 @@ import math
 import sys
 from pathlib import Path
 
+from cascade.cli.goal_args import add_goal_arguments, goal_from_args
 from cascade.cli.output import format_table, print_json
 
 
@@ -19,14 +20,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "only. Exit code 0 when the goal is reached (or clamped: met with a "
                     "stiffness other than requested), 1 when it is unreachable or the closed "
                     "loop missed it, 2 on an invalid config or argument.")
-    parser.add_argument("config", type=Path, help="chain YAML")
-    parser.add_argument("--pose", type=float, nargs=3, metavar=("X", "Y", "Z"), required=True,
-                        help="tool position in the world [m]")
-    group = parser.add_mutually_exclusive_group()
-    group.add_argument("--rpy-deg", type=float, nargs=3, metavar=("R", "P", "Y"),
-                       help="tool orientation, fixed-axis roll-pitch-yaw [deg]")
-    group.add_argument("--axis", type=float, nargs=3, metavar=("X", "Y", "Z"),
-                       help="direction the tool z axis points to")
+    parser.add_argument("config", type=Path,
+                        help="chain YAML, or 'default' for the built-in 3 modules")
+    add_goal_arguments(parser)
     parser.add_argument("--timeout-s", type=float, default=15.0,
                         help="settling time allowed [s]")
     parser.add_argument("--viz", action="store_true", help="show the run in MeshCat")
@@ -35,17 +31,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--log", type=Path, metavar="FILE.jsonl", help="write the run log")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(func=run_command)
-
-
-def make_goal(pose: list[float], rpy_deg: list[float] | None, axis: list[float] | None):
-    """The goal the options describe."""
-    from cascade.goals import AxisGoal, PoseGoal, PositionGoal
-
-    if rpy_deg is not None:
-        return PoseGoal.from_rpy(tuple(pose), tuple(math.radians(a) for a in rpy_deg))
-    if axis is not None:
-        return AxisGoal(tuple(pose), axis=tuple(axis))
-    return PositionGoal(tuple(pose))
 
 
 def run_command(args: argparse.Namespace) -> int:
@@ -62,7 +47,7 @@ def run_command(args: argparse.Namespace) -> int:
         raise InvalidInputError("--timeout-s", "must be a positive number of seconds")
     exit_on_sigterm()
     config = load_chain_config(args.config)
-    goal = make_goal(args.pose, args.rpy_deg, args.axis)
+    goal = goal_from_args(args)
     viewer = None
     if args.viz or args.record is not None:
         viewer = open_viewer(build_chain(config).model, args.viz, args.record, args.json)

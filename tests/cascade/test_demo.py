@@ -61,6 +61,19 @@ def test_run_one_pose(capsys, tmp_path) -> None:
     assert out["orientation_err_deg"] is None and len(out["modules"]) == 1
 
 
+def test_run_accepts_the_default_config_and_an_axis_goal(capsys) -> None:
+    from modules.chain_model import ChainModel
+    from modules.profile import PNEUTRUNK
+
+    tip = ChainModel([PNEUTRUNK] * 3).tip_pose(np.radians(np.tile([[3.0, -2.0]], (3, 1))))
+    code = main(["run", "default", "--pose", *(f"{v:.6f}" for v in tip.translation),
+                 "--axis", *(f"{v:.6f}" for v in tip.rotation[:, 2]), "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0
+    assert out["status"] in ("reached", "clamped") and out["position_err_mm"] <= 2.0
+    assert out["orientation_err_deg"] <= 1.0 and len(out["modules"]) == 3
+
+
 def test_demo_table_on_a_config(capsys, tmp_path) -> None:
     code = main(["demo", "--no-viz", "--config", str(_config(tmp_path, 1))])
     text = capsys.readouterr().out
