@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pkgutil
 import sys
 from collections.abc import Sequence
@@ -53,6 +54,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except FileNotFoundError as exc:
         print(f"cascade {args.command}: error: {exc.filename}: file not found", file=sys.stderr)
         return EXIT_USAGE
+    except BrokenPipeError:
+        # The reader went away (e.g. `| head`): not an error of ours; silence the flush.
+        sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - replaces the closed stdout
+        return EXIT_OK
     except KeyboardInterrupt:
         print(f"cascade {args.command}: interrupted", file=sys.stderr)
         return 130
