@@ -31,9 +31,9 @@ def _stats(samples_s: list[float]) -> dict:
 
 def bench_pipeline(runs: int) -> dict:
     """Sweep + calibrate the default profile ``runs`` times."""
-    from modules.calibration import calibrate
-    from modules.profile import get_profile
-    from modules.sweep import sweep_twin
+    from pneutrunk.modules.calibration.regression import calibrate
+    from pneutrunk.modules.calibration.sweep import sweep_twin
+    from pneutrunk.modules.profile.parameters import get_profile
 
     profile = get_profile("pneutrunk")
     sweep_s, calib_s, alg_s, total_s = [], [], [], []
@@ -57,9 +57,9 @@ def bench_pipeline(runs: int) -> dict:
 
 def bench_algorithm1(subset: int, repeats: int) -> dict:
     """Vectorised vs loop Algorithm 1 on ``subset`` random references at 3 levels."""
-    from modules.algorithm1 import extract_pressures, extract_pressures_loop
-    from modules.profile import get_profile
-    from modules.sweep import sweep_twin
+    from pneutrunk.modules.calibration.algorithm1 import extract_pressures, extract_pressures_loop
+    from pneutrunk.modules.calibration.sweep import sweep_twin
+    from pneutrunk.modules.profile.parameters import get_profile
 
     cloud = sweep_twin(get_profile("pneutrunk"), step_bar=0.2, seed=0).cloud
     rng = np.random.default_rng(0)

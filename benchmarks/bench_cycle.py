@@ -22,7 +22,7 @@ import numpy as np
 
 
 def _goals(chain, count: int, seed: int):
-    from cascade.goals import PoseGoal
+    from pneutrunk.cascade.goals import PoseGoal
 
     rng = np.random.default_rng(seed)
     n = chain.module_count
@@ -40,8 +40,8 @@ def _stats(samples_s: list[float]) -> dict:
 
 def bench(modules: int, cycles: int, seed: int = 0) -> dict:
     """Time ``cycles`` control cycles of an ``modules``-module chain."""
-    from cascade.chain_runtime import Chain
-    from cascade.config import ChainConfig
+    from pneutrunk.cascade.config import ChainConfig
+    from pneutrunk.cascade.runtime.runtime import Chain
 
     config = ChainConfig(name=f"bench_{modules}", module_count=modules)
     chain = Chain(config, seed=seed)

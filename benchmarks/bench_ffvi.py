@@ -4,7 +4,7 @@ Timed per call with ``perf_counter_ns`` over a stream of changing inputs (the si
 reference of the paper's Table 6 and a noisy measurement lagging it), so no cache hides the
 work. Peers: the bare feed-forward model evaluation (the floor: FFvI must evaluate it each
 step), the FF-only configuration, the PID baseline, FFvI with the chain runtime's replaced
-feed-forward evaluator (``cascade.load_compensation.CompensatedFeedForward``: the
+feed-forward evaluator (``pneutrunk.cascade.runtime.load_compensation.CompensatedFeedForward``: the
 controller calls it instead of evaluating the model in its compiled step), and FFvI at an
 unreachable stiffness request (the stiffness governor's slow path: a 151-level search per
 new reference).
@@ -47,9 +47,9 @@ def _time(call, ref: np.ndarray, meas: np.ndarray, warmup: int = 500) -> dict:
 
 def bench(steps: int, seed: int = 0) -> dict:
     """Time ``steps`` calls of each peer."""
-    from modules.controllers import FFvIController, PIDController
-    from modules.feedforward import load_default_model
-    from modules.profile import PNEUTRUNK
+    from pneutrunk.modules.calibration.feedforward import load_default_model
+    from pneutrunk.modules.control import FFvIController, PIDController
+    from pneutrunk.modules.profile.parameters import PNEUTRUNK
 
     model = load_default_model("pneutrunk")
     ref, meas = _inputs(steps, seed)
@@ -58,7 +58,7 @@ def bench(steps: int, seed: int = 0) -> dict:
     pid = PIDController(PNEUTRUNK, 9.0)
     governed = FFvIController(model, PNEUTRUNK, 15.0)
     compensated = FFvIController(model, PNEUTRUNK, 9.0)
-    from cascade.load_compensation import CompensatedFeedForward
+    from pneutrunk.cascade.runtime.load_compensation import CompensatedFeedForward
 
     compensated.feedforward = CompensatedFeedForward(compensated.feedforward)
     results = {

@@ -1,4 +1,5 @@
-"""Resolver vs pin-pink benchmark (logic in :mod:`cascade.bench`, shared with ``cascade bench``).
+"""Resolver vs pin-pink benchmark (logic in :mod:`pneutrunk.cascade.bench`, shared with ``cascade
+bench``).
 
 Usage: ``python benchmarks/bench_resolver.py [--goals K] [--sizes 3 10 20]``; prints the
 JSON table ``{"resolver": [...]}`` with median and p95 times and accuracies of both solvers.
@@ -9,7 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from cascade.bench import run
+from pneutrunk.cascade.bench import run
 
 
 def main() -> None:

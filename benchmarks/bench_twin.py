@@ -17,9 +17,9 @@ import time
 import numpy as np
 import pinocchio as pin
 
-from modules.chain_dynamics import ChainDynamics
-from modules.chain_model import ChainModel
-from modules.profile import PNEUTRUNK
+from pneutrunk.modules.physics.dynamics import ChainDynamics
+from pneutrunk.modules.physics.multibody import ChainModel
+from pneutrunk.modules.profile.parameters import PNEUTRUNK
 
 
 def _per_call_s(fn, calls: int, repeats: int) -> np.ndarray:

@@ -2,6 +2,6 @@
 
 import sys
 
-from cascade.cli import main
+from pneutrunk.cascade.cli import main
 
 sys.exit(main())

@@ -1,11 +1,11 @@
 """Resolver benchmark: our OSQP resolver against pin-pink on the same chains and goals.
 
 For each chain size N the same random reachable 6-D goals (tip poses of feasible targets,
-:func:`cascade.resolver_check.sample_feasible_targets`) are solved from the zero-tilt
+:func:`pneutrunk.cascade.resolver.limits.sample_feasible_targets`) are solved from the zero-tilt
 configuration by
 
-* :class:`cascade.resolver.Resolver` (all its constraints: tilt ranges, P_agr ranges, load
-  minimum, bellows band), and
+* :class:`pneutrunk.cascade.resolver.solver.Resolver` (all its constraints: tilt ranges, P_agr
+  ranges, load minimum, bellows band), and
 * pin-pink (``solve_ik`` with OSQP, one :class:`pink.tasks.FrameTask` with the same
   position and orientation weights, :class:`pink.limits.ConfigurationLimit` on the same
   calibrated tilt ranges: tilt limits only, Pink has no pressure model), iterated with full
@@ -31,12 +31,12 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import pinocchio as pin
 
-from cascade.config import ChainConfig
-from cascade.errors import CascadeError
-from cascade.goals import PoseGoal
-from cascade.model import Chain, build_chain
-from cascade.resolver import Resolver
-from cascade.resolver_check import sample_feasible_targets
+from pneutrunk.cascade.config import ChainConfig
+from pneutrunk.cascade.errors import CascadeError
+from pneutrunk.cascade.goals import PoseGoal
+from pneutrunk.cascade.model import BuiltChain, build_chain
+from pneutrunk.cascade.resolver.limits import sample_feasible_targets
+from pneutrunk.cascade.resolver.solver import Resolver
 
 PINK_MAX_ITERATIONS = 100
 PINK_EPS = 1e-7
@@ -87,7 +87,7 @@ class PinkIK:
             it needs 1e-7 to converge to our 0.01 mm tolerance (1e-5 stalls at ~0.3 mm).
     """
 
-    def __init__(self, chain: Chain, position_cost: float, orientation_cost: float,
+    def __init__(self, chain: BuiltChain, position_cost: float, orientation_cost: float,
                  tol_position_m: float, tol_orientation_rad: float, eps: float) -> None:
         import warnings
 

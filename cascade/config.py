@@ -12,10 +12,10 @@ name carries its unit. Example (``examples/chain_3.yaml``)::
     tool_offset_m: [0.0, 0.0, 0.05]
 
 Feed-forward model per module: ``default`` (the model shipped for the profile), ``twin``
-(calibrated from the digital twin and cached, see :mod:`cascade.model`), or a JSON model
+(calibrated from the digital twin and cached, see :mod:`pneutrunk.cascade.model`), or a JSON model
 file whose path is relative to the YAML file.
 
-:func:`load_config` raises :class:`cascade.errors.ConfigError` naming ``file:line``, the
+:func:`load_config` raises :class:`pneutrunk.cascade.errors.ConfigError` naming ``file:line``, the
 field path (``modules[2].stiffness_bar``) and what was expected.
 """
 
@@ -36,8 +36,8 @@ from pydantic import (
     model_validator,
 )
 
-from cascade.errors import ConfigError
-from modules.profile import available_profiles
+from pneutrunk.cascade.errors import ConfigError
+from pneutrunk.modules.profile.parameters import available_profiles
 
 FF_DEFAULT = "default"
 FF_TWIN = "twin"
@@ -51,7 +51,8 @@ class ModuleConfig(BaseModel):
     """One module of the chain.
 
     Attributes:
-        profile: Registered module profile name (``modules.profile.available_profiles``).
+        profile: Registered module profile name
+            (``pneutrunk.modules.profile.parameters.available_profiles``).
         feedforward: ``"default"``, ``"twin"`` or a model file relative to the YAML file
             (stored resolved to an absolute path after validation).
         stiffness_bar: Preferred aggregate pressure ``P_agr`` [bar].
@@ -266,7 +267,7 @@ class ChainConfig(BaseModel):
         payload: Tip payload.
         viewer: MeshCat options.
         calibration_cache_dir: Where ``twin`` calibrations are cached (relative to the YAML
-            file); ``None`` uses :func:`cascade.model.default_cache_dir`.
+            file); ``None`` uses :func:`pneutrunk.cascade.model.default_cache_dir`.
         source: The YAML file this came from (``None`` for built-in configs).
     """
 

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from cascade.chain_runtime import Chain, GoalOutcome
-from cascade.goals import AxisGoal, Goal, PoseGoal, PositionGoal
+from pneutrunk.cascade.goals import AxisGoal, Goal, PoseGoal, PositionGoal
+from pneutrunk.cascade.runtime.runtime import Chain, GoalOutcome
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from modules.errors import DataFileError
+from pneutrunk.modules.errors import DataFileError
 
 
 class CascadeError(Exception):
@@ -31,5 +31,5 @@ class ConfigError(CascadeError, ValueError):
 class InputFileError(CascadeError, DataFileError):
     """A cascade-level data file (e.g. a run log) is missing or malformed.
 
-    Same attributes as :class:`modules.errors.DataFileError` (file, row, column, reason).
+    Same attributes as :class:`pneutrunk.modules.errors.DataFileError` (file, row, column, reason).
     """

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from cascade.errors import CascadeError
+from pneutrunk.cascade.errors import CascadeError
 
 _POSITION_ROWS = np.array([True, True, True, False, False, False])
 _POSITION_ROWS.setflags(write=False)

@@ -1,16 +1,16 @@
 """The built chain: URDF, Pinocchio model and per-module feed-forward models from a config.
 
-DESIGN 4.1: YAML -> :class:`~cascade.config.ChainConfig` -> URDF
-(:func:`modules.chain_model.chain_urdf`) -> Pinocchio model
-(:class:`modules.chain_model.ChainModel` built from that URDF text). Each module also gets
-its feed-forward model (shipped default, a JSON file, or calibrated from the twin) and its
+DESIGN 4.1: YAML -> :class:`~pneutrunk.cascade.config.ChainConfig` -> URDF
+(:func:`pneutrunk.modules.physics.multibody.chain_urdf`) -> Pinocchio model
+(:class:`pneutrunk.modules.physics.multibody.ChainModel` built from that URDF text). Each module
+also gets its feed-forward model (shipped default, a JSON file, or calibrated from the twin) and its
 *calibrated tilt range*: the model's validity box intersected with the profile's mechanical
 stops and the config's optional narrower limits.
 
 Example::
 
-    from cascade.config import default_config
-    from cascade.model import build_chain
+    from pneutrunk.cascade.config import default_config
+    from pneutrunk.cascade.model import build_chain
 
     chain = build_chain(default_config())
     tip = chain.frame_id("tip")
@@ -24,11 +24,11 @@ from pathlib import Path
 
 import numpy as np
 
-from cascade.config import FF_DEFAULT, FF_TWIN, ChainConfig
-from cascade.errors import CascadeError
-from modules.chain_model import ChainModel, Payload, chain_urdf
-from modules.feedforward import FeedForwardModel, load_default_model
-from modules.profile import ModuleProfile, get_profile
+from pneutrunk.cascade.config import FF_DEFAULT, FF_TWIN, ChainConfig
+from pneutrunk.cascade.errors import CascadeError
+from pneutrunk.modules.calibration.feedforward import FeedForwardModel, load_default_model
+from pneutrunk.modules.physics.multibody import ChainModel, Payload, chain_urdf
+from pneutrunk.modules.profile.parameters import ModuleProfile, get_profile
 
 
 class FrameNotFoundError(CascadeError, KeyError):
@@ -54,7 +54,7 @@ class FeedForwardUnavailableError(CascadeError):
 
 
 @dataclass(frozen=True)
-class Chain:
+class BuiltChain:
     """A chain built from its configuration.
 
     Attributes:
@@ -112,11 +112,12 @@ def _payload(config: ChainConfig) -> Payload:
 
 def _twin_model(profile: ModuleProfile, cache_dir: Path | None) -> FeedForwardModel:
     try:
-        from modules.calibration import calibrate_twin_model
+        from pneutrunk.modules.calibration.regression import calibrate_twin_model
     except ImportError as exc:
         raise FeedForwardUnavailableError(
-            "feedforward 'twin' needs modules.calibration.calibrate_twin_model, which this "
-            f"installation does not provide ({exc}); use 'default' or a model file") from None
+            "feedforward 'twin' needs pneutrunk.modules.calibration.regression."
+            f"calibrate_twin_model, which this installation does not provide ({exc}); "
+            "use 'default' or a model file") from None
     return calibrate_twin_model(profile, step_bar=0.2, cache_dir=cache_dir)
 
 
@@ -155,13 +156,14 @@ def _intersect(*ranges: tuple[float, float] | None) -> tuple[float, float]:
     return max(r[0] for r in valid), min(r[1] for r in valid)
 
 
-def build_chain(config: ChainConfig) -> Chain:
+def build_chain(config: ChainConfig) -> BuiltChain:
     """Build the URDF, the Pinocchio model and the feed-forward models of a configuration.
 
     Raises:
         CascadeError: If a module's calibrated tilt range is empty, or ``twin`` models
             cannot be produced.
-        modules.feedforward.FeedForwardFileError: If a model file is malformed.
+        pneutrunk.modules.calibration.feedforward.FeedForwardFileError: If a model file
+            is malformed.
     """
     profiles = [get_profile(m.profile) for m in config.modules]
     models = _load_models(config, profiles)
@@ -185,6 +187,6 @@ def build_chain(config: ChainConfig) -> Chain:
             limits[k, axis] = np.radians([lo, hi])
         p_range[k] = v.p_agr_range_bar
     stiffness = np.array([m.stiffness_bar for m in config.modules])
-    return Chain(config=config, profiles=tuple(profiles), feedforward=models, urdf=urdf,
+    return BuiltChain(config=config, profiles=tuple(profiles), feedforward=models, urdf=urdf,
                  model=chain_model, tilt_limits_rad=limits, p_agr_range_bar=p_range,
                  stiffness_bar=stiffness)

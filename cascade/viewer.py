@@ -28,9 +28,9 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from cascade.errors import CascadeError
-from modules.chain_model import TIP_FRAME, ChainModel
-from modules.geometry import ModuleGeometry
+from pneutrunk.cascade.errors import CascadeError
+from pneutrunk.modules.kinematics import ModuleGeometry
+from pneutrunk.modules.physics.multibody import TIP_FRAME, ChainModel
 
 BELLOWS_RADIUS_M = 0.028
 JOINT_RADIUS_M = 0.018

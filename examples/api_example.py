@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-from cascade.chain_runtime import Chain
-from cascade.config import default_config, load_config
-from cascade.goals import AxisGoal, PoseGoal, PositionGoal
+from pneutrunk.cascade.config import default_config, load_config
+from pneutrunk.cascade.goals import AxisGoal, PoseGoal, PositionGoal
+from pneutrunk.cascade.runtime.runtime import Chain
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -36,8 +36,8 @@ def main(argv: list[str] | None = None) -> int:
     config = default_config() if args.config is None else load_config(args.config)
     viewer = None
     if args.viz:
-        from cascade.model import build_chain
-        from cascade.viewer import ChainViewer
+        from pneutrunk.cascade.model import build_chain
+        from pneutrunk.cascade.viewer import ChainViewer
 
         viewer = ChainViewer(build_chain(config).model)
         print("MeshCat:", viewer.url)

@@ -52,7 +52,7 @@ class UnknownProfileError(ModuleError, KeyError):
 class DataFileError(ModuleError, ValueError):
     """A data file (point cloud, reference table) is missing or malformed.
 
-    :class:`cascade.errors.InputFileError` derives from it for the cascade level's files.
+    :class:`pneutrunk.cascade.errors.InputFileError` derives from it for the cascade level's files.
 
     Attributes:
         file: Path of the file (or the option, e.g. ``--columns``).

@@ -20,7 +20,7 @@ EXIT_USAGE = 2
 
 
 def _command_modules() -> list[str]:
-    package = importlib.import_module("cascade.cli")
+    package = importlib.import_module("pneutrunk.cascade.cli")
     return sorted(m.name for m in pkgutil.iter_modules(package.__path__)
                   if m.name.startswith("cmd_"))
 
@@ -34,15 +34,15 @@ def build_parser() -> argparse.ArgumentParser:
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     subparsers.required = True
     for name in _command_modules():
-        importlib.import_module(f"cascade.cli.{name}").register(subparsers)
+        importlib.import_module(f"pneutrunk.cascade.cli.{name}").register(subparsers)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``cascade`` console script."""
-    from cascade.errors import CascadeError
-    from modules.errors import ModuleError
-    from planners.errors import PlannerError
+    from pneutrunk.cascade.errors import CascadeError
+    from pneutrunk.modules.errors import ModuleError
+    from pneutrunk.planners.errors import PlannerError
 
     parser = build_parser()
     args = parser.parse_args(argv)

@@ -25,9 +25,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run_bench(args: argparse.Namespace) -> int:
     """Run ``cascade bench``."""
-    from cascade.bench import run
-    from cascade.cli.output import format_table, print_json, progress_bar
-    from modules.errors import InvalidInputError
+    from pneutrunk.cascade.bench import run
+    from pneutrunk.cascade.cli.output import format_table, print_json, progress_bar
+    from pneutrunk.modules.errors import InvalidInputError
 
     if not 1 <= args.goals <= 10_000:
         raise InvalidInputError("--goals", "must be within 1..10000")

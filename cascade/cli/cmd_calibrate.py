@@ -7,14 +7,14 @@ import json
 import sys
 from pathlib import Path
 
-from cascade.cli.output import format_table, print_json, progress_bar
+from pneutrunk.cascade.cli.output import format_table, print_json, progress_bar
 
 PAPER_COLUMNS = "alpha_x_deg,alpha_y_deg,p1_bar,p2_bar,p3_bar"
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``calibrate``."""
-    from modules.algorithm1 import Algorithm1Params
+    from pneutrunk.modules.calibration.algorithm1 import Algorithm1Params
 
     d = Algorithm1Params()
     parser = subparsers.add_parser(
@@ -61,8 +61,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def parse_levels(text: str) -> tuple[float, ...]:
     """``START:STOP:STEP`` or ``a,b,c`` -> levels [bar]."""
-    from modules.calibration import level_range
-    from modules.errors import InvalidInputError
+    from pneutrunk.modules.calibration.regression import level_range
+    from pneutrunk.modules.errors import InvalidInputError
 
     try:
         if ":" in text:
@@ -76,10 +76,14 @@ def parse_levels(text: str) -> tuple[float, ...]:
 
 def run_calibrate(args: argparse.Namespace) -> int:
     """Run ``cascade calibrate``."""
-    from modules.algorithm1 import Algorithm1Params
-    from modules.calibration import CalibrationSettings, ReferenceGrid, calibrate
-    from modules.calibration_report import build_report, plot_algorithm1_vs_model
-    from modules.pointcloud import load_point_cloud
+    from pneutrunk.modules.calibration.algorithm1 import Algorithm1Params
+    from pneutrunk.modules.calibration.pointcloud import load_point_cloud
+    from pneutrunk.modules.calibration.regression import (
+        CalibrationSettings,
+        ReferenceGrid,
+        calibrate,
+    )
+    from pneutrunk.modules.calibration.report import build_report, plot_algorithm1_vs_model
 
     sheet: str | int = int(args.sheet) if args.sheet.isdigit() else args.sheet
     cloud = load_point_cloud(args.cloud, args.columns, header=args.header,
@@ -112,7 +116,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
                "fitting_s": round(result.fitting_s, 3)}
     report = None
     if args.report:
-        from modules.anfis_baseline import AnfisSettings
+        from pneutrunk.modules.calibration.anfis import AnfisSettings
 
         report = build_report(model, cloud, settings,
                               anfis=None if args.no_anfis else AnfisSettings(),

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from cascade.cli.output import format_table, print_json, progress_bar
+from pneutrunk.cascade.cli.output import format_table, print_json, progress_bar
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -31,7 +31,7 @@ def open_viewer(chain_model, show: bool, record: Path | None, quiet: bool):
     """Start a MeshCat viewer if asked; prints the URL the server actually bound."""
     if not show and record is None:
         return None
-    from cascade.viewer import ChainViewer
+    from pneutrunk.cascade.viewer import ChainViewer
 
     viewer = ChainViewer(chain_model, record=record is not None)
     if show:
@@ -59,16 +59,16 @@ def exit_on_sigterm() -> None:
 
 def load_chain_config(path: Path | None):
     """The config at ``path`` (a YAML file or ``default``), or the built-in default."""
-    from cascade.config import config_from_argument, default_config
+    from pneutrunk.cascade.config import config_from_argument, default_config
 
     return default_config() if path is None else config_from_argument(path)
 
 
 def run_demo_command(args: argparse.Namespace) -> int:
     """Run ``cascade demo``."""
-    from cascade.chain_runtime import Chain
-    from cascade.demo import demo_goals, outcome_dict, run_demo
-    from cascade.model import build_chain
+    from pneutrunk.cascade.demo import demo_goals, outcome_dict, run_demo
+    from pneutrunk.cascade.model import build_chain
+    from pneutrunk.cascade.runtime.runtime import Chain
 
     exit_on_sigterm()
     config = load_chain_config(args.config)

@@ -7,7 +7,7 @@ import json
 import time
 from pathlib import Path
 
-from cascade.cli.output import format_table, print_json, progress_bar
+from pneutrunk.cascade.cli.output import format_table, print_json, progress_bar
 
 CHOICES = ("step", "sine", "stiffness", "load", "gain", "all")
 
@@ -33,10 +33,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run_experiment(args: argparse.Namespace) -> int:
     """Run ``cascade experiment``."""
-    from modules.experiments import EXPERIMENTS, experiment
-    from modules.experiments.common import Setup
-    from modules.feedforward import FeedForwardModel, load_default_model
-    from modules.profile import get_profile
+    from pneutrunk.modules.calibration.feedforward import FeedForwardModel, load_default_model
+    from pneutrunk.modules.experiments import EXPERIMENTS, experiment
+    from pneutrunk.modules.experiments.common import Setup
+    from pneutrunk.modules.profile.parameters import get_profile
 
     profile = get_profile(args.profile)
     model = (FeedForwardModel.load(args.ff_model) if args.ff_model is not None

@@ -6,7 +6,7 @@ import argparse
 
 import numpy as np
 
-from cascade.cli.output import print_json
+from pneutrunk.cascade.cli.output import print_json
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -27,8 +27,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run_ff(args: argparse.Namespace) -> int:
     """Run ``cascade ff``."""
-    from modules.feedforward import FeedForwardModel
-    from modules.pointcloud import DataFileError, load_reference_table
+    from pneutrunk.modules.calibration.feedforward import FeedForwardModel
+    from pneutrunk.modules.calibration.pointcloud import DataFileError, load_reference_table
 
     model = FeedForwardModel.load(args.model)
     refs = load_reference_table(args.input)

@@ -24,10 +24,10 @@ def run_fk(args: argparse.Namespace) -> int:
     import numpy as np
     import pinocchio as pin
 
-    from cascade.cli.output import print_json
-    from cascade.config import config_from_argument
-    from cascade.model import build_chain
-    from modules.errors import InvalidInputError
+    from pneutrunk.cascade.cli.output import print_json
+    from pneutrunk.cascade.config import config_from_argument
+    from pneutrunk.cascade.model import build_chain
+    from pneutrunk.modules.errors import InvalidInputError
 
     chain = build_chain(config_from_argument(args.config))
     n = chain.module_count

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from cascade.cli.goal_args import add_goal_arguments, goal_from_args
+from pneutrunk.cascade.cli.goal_args import add_goal_arguments, goal_from_args
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -43,10 +43,10 @@ def result_dict(result) -> dict:  # noqa: ANN001 - a ResolverResult
 
 def run_resolve(args: argparse.Namespace) -> int:
     """Run ``cascade resolve``."""
-    from cascade.cli.output import format_table, print_json
-    from cascade.config import config_from_argument
-    from cascade.model import build_chain
-    from cascade.resolver import Resolver
+    from pneutrunk.cascade.cli.output import format_table, print_json
+    from pneutrunk.cascade.config import config_from_argument
+    from pneutrunk.cascade.model import build_chain
+    from pneutrunk.cascade.resolver.solver import Resolver
 
     resolver = Resolver(build_chain(config_from_argument(args.config)))
     result = resolver.solve(goal_from_args(args))

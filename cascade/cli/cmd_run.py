@@ -7,8 +7,8 @@ import math
 import sys
 from pathlib import Path
 
-from cascade.cli.goal_args import add_goal_arguments, goal_from_args
-from cascade.cli.output import format_table, print_json
+from pneutrunk.cascade.cli.goal_args import add_goal_arguments, goal_from_args
+from pneutrunk.cascade.cli.output import format_table, print_json
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -37,11 +37,11 @@ def run_command(args: argparse.Namespace) -> int:
     """Run ``cascade run``."""
     import numpy as np
 
-    from cascade.chain_runtime import Chain
-    from cascade.cli.cmd_demo import exit_on_sigterm, load_chain_config, open_viewer
-    from cascade.demo import outcome_dict
-    from cascade.model import build_chain
-    from modules.errors import InvalidInputError
+    from pneutrunk.cascade.cli.cmd_demo import exit_on_sigterm, load_chain_config, open_viewer
+    from pneutrunk.cascade.demo import outcome_dict
+    from pneutrunk.cascade.model import build_chain
+    from pneutrunk.cascade.runtime.runtime import Chain
+    from pneutrunk.modules.errors import InvalidInputError
 
     if not (math.isfinite(args.timeout_s) and args.timeout_s > 0):
         raise InvalidInputError("--timeout-s", "must be a positive number of seconds")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from cascade.cli.output import print_json, progress_bar
+from pneutrunk.cascade.cli.output import print_json, progress_bar
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -24,8 +24,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run_sweep(args: argparse.Namespace) -> int:
     """Run ``cascade sweep``."""
-    from modules.profile import get_profile
-    from modules.sweep import pressure_grid, sweep_twin
+    from pneutrunk.modules.calibration.sweep import pressure_grid, sweep_twin
+    from pneutrunk.modules.profile.parameters import get_profile
 
     profile = get_profile(args.profile)
     total = pressure_grid(args.step_bar, profile.pressure_max_bar).shape[0]

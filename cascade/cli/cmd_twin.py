@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from cascade.cli.output import format_table, print_json, progress_bar
+from pneutrunk.cascade.cli.output import format_table, print_json, progress_bar
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -26,10 +26,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run_report(args: argparse.Namespace) -> int:
     """Run ``cascade twin report``."""
-    from modules.errors import InvalidInputError
-    from modules.profile import get_profile
-    from modules.profile_io import load_profile
-    from modules.twin_report import PAPER_TILT_EXTREMES_DEG, measure_twin
+    from pneutrunk.modules.errors import InvalidInputError
+    from pneutrunk.modules.profile.parameters import get_profile
+    from pneutrunk.modules.profile.yaml_io import load_profile
+    from pneutrunk.modules.twin.report import PAPER_TILT_EXTREMES_DEG, measure_twin
 
     if not 0.01 <= args.grid_step_bar <= 5.0:
         raise InvalidInputError("--grid-step-bar", "must be within 0.01..5 bar")

@@ -21,9 +21,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run_urdf(args: argparse.Namespace) -> int:
     """Run ``cascade urdf``."""
-    from cascade.config import config_from_argument
-    from cascade.errors import CascadeError
-    from cascade.model import config_urdf
+    from pneutrunk.cascade.config import config_from_argument
+    from pneutrunk.cascade.errors import CascadeError
+    from pneutrunk.cascade.model import config_urdf
 
     text = config_urdf(config_from_argument(args.config))
     if args.output is None:

@@ -22,7 +22,7 @@ def goal_from_args(args: argparse.Namespace):  # noqa: ANN201 - a Goal
 
     ``args.stiffness_bar``, when the command has it, is the requested P_agr per module.
     """
-    from cascade.goals import AxisGoal, PoseGoal, PositionGoal
+    from pneutrunk.cascade.goals import AxisGoal, PoseGoal, PositionGoal
 
     requested = getattr(args, "stiffness_bar", None)
     stiffness = None if requested is None else tuple(requested)

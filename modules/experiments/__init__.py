@@ -21,8 +21,8 @@ def experiment(name: str) -> ModuleType:
     Raises:
         InvalidInputError: On an unknown name (the message lists the valid ones).
     """
-    from modules.errors import InvalidInputError
+    from pneutrunk.modules.errors import InvalidInputError
 
     if name not in EXPERIMENTS:
         raise InvalidInputError("experiment", f"unknown '{name}'; valid: {', '.join(EXPERIMENTS)}")
-    return importlib.import_module(f"modules.experiments.{name}")
+    return importlib.import_module(f"pneutrunk.modules.experiments.{name}")

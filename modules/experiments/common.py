@@ -5,13 +5,13 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from modules.chain_model import Payload
-from modules.closed_loop import ClosedLoop, LoopConfig
-from modules.controllers import FFvIController, PIDController, TiltController
-from modules.errors import InvalidInputError
-from modules.feedforward import FeedForwardModel, load_default_model
-from modules.profile import PNEUTRUNK, ModuleProfile
-from modules.twin import ModuleTwin
+from pneutrunk.modules.calibration.feedforward import FeedForwardModel, load_default_model
+from pneutrunk.modules.control import FFvIController, PIDController, TiltController
+from pneutrunk.modules.errors import InvalidInputError
+from pneutrunk.modules.experiments.closed_loop import ClosedLoop, LoopConfig
+from pneutrunk.modules.physics.multibody import Payload
+from pneutrunk.modules.profile.parameters import PNEUTRUNK, ModuleProfile
+from pneutrunk.modules.twin.module_twin import ModuleTwin
 
 #: Controller configurations of the paper by name.
 CONTROLLERS: tuple[str, ...] = ("ffvi", "pid", "ki350", "ki75", "ff")

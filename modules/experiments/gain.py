@@ -31,13 +31,13 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from modules.closed_loop import LoopRecord
-from modules.controllers import FFvIConfig, FFvIController
-from modules.controllers.gain_schedule import ConstantGain, LinearGain
-from modules.experiments.common import Progress, Setup, scaled
-from modules.experiments.metrics import step_metrics
-from modules.experiments.report import pyplot, save_figure, update_summary, write_table
-from modules.profile import ModuleProfile
+from pneutrunk.modules.control import FFvIConfig, FFvIController
+from pneutrunk.modules.control.gain_schedule import ConstantGain, LinearGain
+from pneutrunk.modules.experiments.closed_loop import LoopRecord
+from pneutrunk.modules.experiments.common import Progress, Setup, scaled
+from pneutrunk.modules.experiments.metrics import step_metrics
+from pneutrunk.modules.experiments.report import pyplot, save_figure, update_summary, write_table
+from pneutrunk.modules.profile.parameters import ModuleProfile
 
 NAME = "gain"
 STIFFNESS_BAR = 9.0

@@ -1,6 +1,6 @@
 """Experiment 4 (DESIGN 3.7, paper section 6, Table 8): holding (0, 0) under a moving load.
 
-The two-axis load rig (:mod:`modules.experiments.load_rig`) moves its masses across the
+The two-axis load rig (:mod:`pneutrunk.modules.experiments.load_rig`) moves its masses across the
 top plate at 10, 30, 50 and 70 mm/s while FFvI holds (0, 0) deg at an aggregate pressure of
 6, 9, 12 and 15 bar, once with the I part on (FFvI) and once off (feed-forward alone).
 Each of the 16 cases is scored by the maximum total tilt error ``e_t`` during one full
@@ -13,10 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
-from modules.closed_loop import LoopRecord
-from modules.experiments.common import Progress, Setup, scaled
-from modules.experiments.load_rig import LoadRig
-from modules.experiments.report import pyplot, save_figure, update_summary, write_table
+from pneutrunk.modules.experiments.closed_loop import LoopRecord
+from pneutrunk.modules.experiments.common import Progress, Setup, scaled
+from pneutrunk.modules.experiments.load_rig import LoadRig
+from pneutrunk.modules.experiments.report import pyplot, save_figure, update_summary, write_table
 
 NAME = "load"
 SPEEDS_MM_S = (10.0, 30.0, 50.0, 70.0)

@@ -25,8 +25,8 @@ from functools import cached_property
 
 import numpy as np
 
-from modules.chain_dynamics import ExternalWrench
-from modules.errors import InvalidInputError
+from pneutrunk.modules.errors import InvalidInputError
+from pneutrunk.modules.physics.dynamics import ExternalWrench
 
 GRAVITY_M_S2 = 9.81
 

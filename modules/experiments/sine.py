@@ -13,10 +13,10 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from modules.closed_loop import LoopRecord
-from modules.experiments.common import LABELS, Progress, Setup, scaled
-from modules.experiments.metrics import tracking_metrics
-from modules.experiments.report import pyplot, save_figure, update_summary, write_table
+from pneutrunk.modules.experiments.closed_loop import LoopRecord
+from pneutrunk.modules.experiments.common import LABELS, Progress, Setup, scaled
+from pneutrunk.modules.experiments.metrics import tracking_metrics
+from pneutrunk.modules.experiments.report import pyplot, save_figure, update_summary, write_table
 
 NAME = "sine"
 AMPLITUDE_DEG = 10.0

@@ -11,10 +11,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from modules.closed_loop import LoopRecord
-from modules.experiments.common import LABELS, Progress, Setup, scaled
-from modules.experiments.metrics import step_metrics
-from modules.experiments.report import pyplot, save_figure, update_summary, write_table
+from pneutrunk.modules.experiments.closed_loop import LoopRecord
+from pneutrunk.modules.experiments.common import LABELS, Progress, Setup, scaled
+from pneutrunk.modules.experiments.metrics import step_metrics
+from pneutrunk.modules.experiments.report import pyplot, save_figure, update_summary, write_table
 
 NAME = "step"
 A = (-8.0, 10.0)

@@ -20,10 +20,10 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import least_squares
 
-from modules.closed_loop import LoopRecord
-from modules.experiments.common import Progress, Setup, scaled
-from modules.experiments.report import pyplot, save_figure, update_summary, write_table
-from modules.twin import ModuleTwin
+from pneutrunk.modules.experiments.closed_loop import LoopRecord
+from pneutrunk.modules.experiments.common import Progress, Setup, scaled
+from pneutrunk.modules.experiments.report import pyplot, save_figure, update_summary, write_table
+from pneutrunk.modules.twin.module_twin import ModuleTwin
 
 NAME = "stiffness"
 TILT_DEG = (10.0, 5.0)

@@ -6,13 +6,13 @@ from collections.abc import Callable
 
 import pytest
 
-from cascade.config import ChainConfig, default_config
-from cascade.model import Chain, build_chain
-from cascade.resolver import Resolver
+from pneutrunk.cascade.config import ChainConfig, default_config
+from pneutrunk.cascade.model import BuiltChain, build_chain
+from pneutrunk.cascade.resolver.solver import Resolver
 
 
 @pytest.fixture(scope="session")
-def default_chain() -> Chain:
+def default_chain() -> BuiltChain:
     """The built-in three-module chain."""
     return build_chain(default_config())
 

@@ -14,10 +14,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cascade.chain_runtime import Chain
-from cascade.config import default_config
-from cascade.demo import demo_goals, run_demo
-from cascade.viewer import ChainViewer
+from pneutrunk.cascade.config import default_config
+from pneutrunk.cascade.demo import demo_goals, run_demo
+from pneutrunk.cascade.runtime.runtime import Chain
+from pneutrunk.cascade.viewer import ChainViewer
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 pytestmark = pytest.mark.skipif(CHROMIUM is None,
@@ -45,7 +45,7 @@ def chain_pixels(rgb: np.ndarray) -> float:
 
 
 def test_demo_page_and_its_recording_render_the_chain(tmp_path) -> None:
-    from cascade.model import build_chain
+    from pneutrunk.cascade.model import build_chain
 
     config = default_config()
     viewer = ChainViewer(build_chain(config).model, record=True)

@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from cascade.cli import main
-from modules.feedforward import FeedForwardModel
-from modules.pointcloud import PointCloud, load_point_cloud
+from pneutrunk.cascade.cli import main
+from pneutrunk.modules.calibration.feedforward import FeedForwardModel
+from pneutrunk.modules.calibration.pointcloud import PointCloud, load_point_cloud
 
 LEVELS = "3.6:10.2:0.6"
 FAST = ["--levels", LEVELS, "--grid-step-deg", "1.0", "--no-anfis"]

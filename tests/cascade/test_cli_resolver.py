@@ -10,7 +10,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from cascade.cli import main
+from pneutrunk.cascade.cli import main
 
 REPO = Path(__file__).resolve().parents[2]
 

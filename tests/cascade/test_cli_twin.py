@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from cascade.cli import main
+from pneutrunk.cascade.cli import main
 
 
 def test_twin_report_json_has_the_issue_fields(capsys):

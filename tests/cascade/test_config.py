@@ -9,15 +9,15 @@ from pathlib import Path
 import pytest
 from pydantic import ValidationError
 
-from cascade.config import (
+from pneutrunk.cascade.config import (
     ChainConfig,
     config_from_argument,
     default_config,
     load_config,
     parse_config,
 )
-from cascade.errors import ConfigError
-from modules.feedforward import default_model_path
+from pneutrunk.cascade.errors import ConfigError
+from pneutrunk.modules.calibration.feedforward import default_model_path
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
@@ -129,11 +129,12 @@ def test_programmatic_config_validates_too():
 
 
 def test_twin_models_come_from_the_calibration(monkeypatch, tmp_path):
-    """``twin`` calls ``modules.calibration.calibrate_twin_model`` once per profile, cached."""
+    """``twin`` calls ``pneutrunk.modules.calibration.regression.calibrate_twin_model`` once per
+    profile, cached."""
     import types
 
-    from cascade.model import build_chain
-    from modules.feedforward import load_default_model
+    from pneutrunk.cascade.model import build_chain
+    from pneutrunk.modules.calibration.feedforward import load_default_model
 
     calls = []
 
@@ -141,7 +142,7 @@ def test_twin_models_come_from_the_calibration(monkeypatch, tmp_path):
         calls.append((profile.name, step_bar, cache_dir))
         return load_default_model(profile.name)
 
-    monkeypatch.setitem(sys.modules, "modules.calibration",
+    monkeypatch.setitem(sys.modules, "pneutrunk.modules.calibration.regression",
                         types.SimpleNamespace(calibrate_twin_model=fake))
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     chain = build_chain(parse_config("name: c\nmodule_count: 3\n"
@@ -155,9 +156,9 @@ def test_twin_models_come_from_the_calibration(monkeypatch, tmp_path):
 
 
 def test_twin_models_without_calibration_give_a_clear_error(monkeypatch):
-    from cascade.model import FeedForwardUnavailableError, build_chain
+    from pneutrunk.cascade.model import FeedForwardUnavailableError, build_chain
 
-    monkeypatch.setitem(sys.modules, "modules.calibration", None)
+    monkeypatch.setitem(sys.modules, "pneutrunk.modules.calibration.regression", None)
     with pytest.raises(FeedForwardUnavailableError, match="'default' or a model file"):
         build_chain(parse_config("name: c\nmodule_count: 1\n"
                                  "module_defaults: {feedforward: twin}\n"))

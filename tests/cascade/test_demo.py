@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cascade.cli import main
-from cascade.run_log import read_run_log
+from pneutrunk.cascade.cli import main
+from pneutrunk.cascade.runtime.run_log import read_run_log
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -49,8 +49,8 @@ def _config(directory: Path, modules: int) -> Path:
 
 
 def test_run_one_pose(capsys, tmp_path) -> None:
-    from modules.chain_model import ChainModel
-    from modules.profile import PNEUTRUNK
+    from pneutrunk.modules.physics.multibody import ChainModel
+    from pneutrunk.modules.profile.parameters import PNEUTRUNK
 
     config = _config(tmp_path, 1)
     tip = ChainModel([PNEUTRUNK]).tip_pose(np.radians([[4.0, -3.0]])).translation
@@ -62,8 +62,8 @@ def test_run_one_pose(capsys, tmp_path) -> None:
 
 
 def test_run_accepts_the_default_config_and_an_axis_goal(capsys) -> None:
-    from modules.chain_model import ChainModel
-    from modules.profile import PNEUTRUNK
+    from pneutrunk.modules.physics.multibody import ChainModel
+    from pneutrunk.modules.profile.parameters import PNEUTRUNK
 
     tip = ChainModel([PNEUTRUNK] * 3).tip_pose(np.radians(np.tile([[3.0, -2.0]], (3, 1))))
     code = main(["run", "default", "--pose", *(f"{v:.6f}" for v in tip.translation),

@@ -9,10 +9,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from cascade.config import default_config, parse_config
-from cascade.model import FrameNotFoundError, build_chain, config_urdf
-from modules.feedforward import default_model_path, load_default_model
-from modules.profile import get_profile
+from pneutrunk.cascade.config import default_config, parse_config
+from pneutrunk.cascade.model import FrameNotFoundError, build_chain, config_urdf
+from pneutrunk.modules.calibration.feedforward import default_model_path, load_default_model
+from pneutrunk.modules.profile.parameters import get_profile
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -63,7 +63,7 @@ def test_tilt_range_is_model_validity_within_mechanical_and_configured_limits():
 def test_model_file_per_module(tmp_path):
     shutil.copy(default_model_path("pneutrunk"), tmp_path / "ff.json")
     (tmp_path / "c.yaml").write_text("name: c\nmodules:\n  - {feedforward: ff.json}\n  - {}\n")
-    from cascade.config import load_config
+    from pneutrunk.cascade.config import load_config
 
     chain = build_chain(load_config(tmp_path / "c.yaml"))
     assert np.array_equal(chain.feedforward[0].coefficients, chain.feedforward[1].coefficients)

@@ -7,10 +7,10 @@ import os
 import numpy as np
 import pytest
 
-from cascade.viewer import ChainViewer, ViewerError, pressure_colour, span_transform
-from modules.chain_model import ChainModel
-from modules.geometry import ModuleGeometry
-from modules.profile import PNEUTRUNK
+from pneutrunk.cascade.viewer import ChainViewer, ViewerError, pressure_colour, span_transform
+from pneutrunk.modules.kinematics import ModuleGeometry
+from pneutrunk.modules.physics.multibody import ChainModel
+from pneutrunk.modules.profile.parameters import PNEUTRUNK
 
 
 def _alive(pid: int) -> bool:

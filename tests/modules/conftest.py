@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from modules.pointcloud import PointCloud
+from pneutrunk.modules.calibration.pointcloud import PointCloud
 
 LAB_COLUMNS = "p1_bar,p2_bar,p3_bar,alpha_x_deg,alpha_y_deg,skip"
 

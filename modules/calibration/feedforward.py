@@ -1,0 +1,298 @@
+"""The feed-forward model of one module (paper eq. 10 and section 4.1).
+
+Per bellows ``b`` the pressure is a second-order surface in the tilts (degrees, as in
+eq. 10), ``P_b = c0 + c1 ax + c2 ay + c3 ax^2 + c4 ax ay + c5 ay^2``, whose six coefficients
+are 7th-order polynomials of the aggregate pressure ``P_agr``: 6 x 8 numbers per bellows, as
+the lab's PLC stores them. Internally the polynomial variable is the normalised
+``s = (P_agr - centre) / half_span`` (well conditioned); :meth:`FeedForwardModel.plc_coefficients`
+converts to plain powers of ``P_agr`` in bar.
+
+The file format is JSON, versioned (:data:`FORMAT`, :data:`VERSION`), with the validity
+range and the provenance of the calibration.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+from numpy.polynomial import polynomial as npoly
+
+from pneutrunk.modules.errors import InvalidInputError, ModuleError
+
+FORMAT = "pneutrunk-cascade/feedforward"
+VERSION = 1
+SURFACE_TERMS = ("1", "ax", "ay", "ax^2", "ax*ay", "ay^2")
+POLY_ORDER = 7
+
+
+class FeedForwardFileError(ModuleError, ValueError):
+    """A feed-forward model file is missing, of another format, or malformed.
+
+    Attributes:
+        path: The file.
+        reason: What is wrong.
+    """
+
+    def __init__(self, path: str, reason: str) -> None:
+        self.path = path
+        self.reason = reason
+        super().__init__(f"{path}: {reason}")
+
+
+@dataclass(frozen=True)
+class FeedForwardJacobian:
+    """Derivatives of the three pressures.
+
+    Attributes:
+        dp_dalpha_bar_per_deg: ``dP_b / d(alpha_x, alpha_y)``, shape ``(..., 3, 2)`` [bar/deg].
+        dp_dagr: ``dP_b / dP_agr``, shape ``(..., 3)`` [bar/bar].
+    """
+
+    dp_dalpha_bar_per_deg: np.ndarray
+    dp_dagr: np.ndarray
+
+
+@dataclass(frozen=True)
+class Validity:
+    """Where the model was calibrated.
+
+    Attributes:
+        p_agr_range_bar: ``(min, max)`` aggregate pressure of the calibration levels [bar].
+        tilt_x_range_deg: ``(min, max)`` of the reference grid in ``alpha_x`` [deg].
+        tilt_y_range_deg: ``(min, max)`` of the reference grid in ``alpha_y`` [deg].
+    """
+
+    p_agr_range_bar: tuple[float, float]
+    tilt_x_range_deg: tuple[float, float]
+    tilt_y_range_deg: tuple[float, float]
+
+    def contains(self, alpha_x_deg: np.ndarray | float, alpha_y_deg: np.ndarray | float,
+                 p_agr_bar: np.ndarray | float) -> np.ndarray:
+        """Boolean mask of the inputs inside the validity box."""
+        ax, ay, pa = np.broadcast_arrays(np.asarray(alpha_x_deg, float),
+                                         np.asarray(alpha_y_deg, float),
+                                         np.asarray(p_agr_bar, float))
+        return ((self.tilt_x_range_deg[0] <= ax) & (ax <= self.tilt_x_range_deg[1])
+                & (self.tilt_y_range_deg[0] <= ay) & (ay <= self.tilt_y_range_deg[1])
+                & (self.p_agr_range_bar[0] <= pa) & (pa <= self.p_agr_range_bar[1]))
+
+
+@dataclass(frozen=True)
+class FeedForwardModel:
+    """Feed-forward pressures of one module as a function of tilt and aggregate pressure.
+
+    Attributes:
+        coefficients: ``(3, 6, 8)``: bellows x surface term x power of ``s``.
+        p_agr_centre_bar: Centre of the ``P_agr`` normalisation [bar].
+        p_agr_half_span_bar: Half span of the ``P_agr`` normalisation [bar].
+        validity: The calibrated range.
+        provenance: Where the model came from (source file and hash, grid, levels,
+            Algorithm 1 parameters, tool version).
+    """
+
+    coefficients: np.ndarray
+    p_agr_centre_bar: float
+    p_agr_half_span_bar: float
+    validity: Validity
+    provenance: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        c = np.asarray(self.coefficients, dtype=float)
+        if c.shape != (3, len(SURFACE_TERMS), POLY_ORDER + 1):
+            raise InvalidInputError("coefficients", f"expected shape (3, 6, 8), got {c.shape}")
+        if not np.all(np.isfinite(c)):
+            raise InvalidInputError("coefficients", "contains NaN or infinite values")
+        if not self.p_agr_half_span_bar > 0:
+            raise InvalidInputError("p_agr_half_span_bar", "must be > 0")
+        object.__setattr__(self, "coefficients", c)
+
+    # -- evaluation ---------------------------------------------------------------------------
+    def _s(self, p_agr_bar: np.ndarray) -> np.ndarray:
+        return (p_agr_bar - self.p_agr_centre_bar) / self.p_agr_half_span_bar
+
+    def surface_coefficients(self, p_agr_bar: np.ndarray | float) -> np.ndarray:
+        """The six surface coefficients of every bellows at ``P_agr``, ``(..., 3, 6)``."""
+        s = self._s(np.asarray(p_agr_bar, dtype=float))
+        powers = s[..., None] ** np.arange(POLY_ORDER + 1)
+        return np.einsum("bjk,...k->...bj", self.coefficients, powers)
+
+    def pressures_bar(self, alpha_x_deg: np.ndarray | float, alpha_y_deg: np.ndarray | float,
+                      p_agr_bar: np.ndarray | float) -> np.ndarray:
+        """Feed-forward pressures ``(..., 3)`` [bar] (inputs broadcast together).
+
+        Args:
+            alpha_x_deg: Reference tilt about x [deg].
+            alpha_y_deg: Reference tilt about y [deg].
+            p_agr_bar: Aggregate pressure (stiffness) [bar].
+        """
+        ax, ay, pa = np.broadcast_arrays(np.asarray(alpha_x_deg, float),
+                                         np.asarray(alpha_y_deg, float),
+                                         np.asarray(p_agr_bar, float))
+        basis = np.stack([np.ones_like(ax), ax, ay, ax * ax, ax * ay, ay * ay], axis=-1)
+        return np.einsum("...bj,...j->...b", self.surface_coefficients(pa), basis)
+
+    def jacobian(self, alpha_x_deg: np.ndarray | float, alpha_y_deg: np.ndarray | float,
+                 p_agr_bar: np.ndarray | float) -> FeedForwardJacobian:
+        """Analytic derivatives of :meth:`pressures_bar`."""
+        ax, ay, pa = np.broadcast_arrays(np.asarray(alpha_x_deg, float),
+                                         np.asarray(alpha_y_deg, float),
+                                         np.asarray(p_agr_bar, float))
+        c = self.surface_coefficients(pa)
+        one, zero = np.ones_like(ax), np.zeros_like(ax)
+        d_ax = np.stack([zero, one, zero, 2 * ax, ay, zero], axis=-1)
+        d_ay = np.stack([zero, zero, one, zero, ax, 2 * ay], axis=-1)
+        dp_dalpha = np.stack([np.einsum("...bj,...j->...b", c, d_ax),
+                              np.einsum("...bj,...j->...b", c, d_ay)], axis=-1)
+        s = self._s(pa)
+        k = np.arange(1, POLY_ORDER + 1)
+        dpowers = k * s[..., None] ** (k - 1) / self.p_agr_half_span_bar
+        dc = np.einsum("bjk,...k->...bj", self.coefficients[:, :, 1:], dpowers)
+        basis = np.stack([one, ax, ay, ax * ax, ax * ay, ay * ay], axis=-1)
+        dp_dagr = np.einsum("...bj,...j->...b", dc, basis)
+        return FeedForwardJacobian(dp_dalpha, dp_dagr)
+
+    # -- export -------------------------------------------------------------------------------
+    def plc_coefficients(self) -> np.ndarray:
+        """The 48 numbers per bellows in plain powers of ``P_agr`` [bar], ``(3, 6, 8)``.
+
+        ``c_j(P_agr) = sum_k out[b, j, k] * P_agr**k``: the layout of the lab's PLC.
+        """
+        out = np.empty_like(self.coefficients)
+        # Substitute s = (P - c)/h: compose each polynomial with the affine map.
+        affine = np.array([-self.p_agr_centre_bar, 1.0]) / self.p_agr_half_span_bar
+        for b in range(3):
+            for j in range(len(SURFACE_TERMS)):
+                acc = np.zeros(1)
+                power = np.ones(1)
+                for k in range(POLY_ORDER + 1):
+                    acc = npoly.polyadd(acc, self.coefficients[b, j, k] * power)
+                    power = npoly.polymul(power, affine)
+                out[b, j] = np.pad(acc, (0, POLY_ORDER + 1 - len(acc)))
+        return out
+
+    # -- persistence --------------------------------------------------------------------------
+    def to_dict(self) -> dict:
+        """JSON-ready, self-describing dictionary."""
+        v = self.validity
+        return {
+            "format": FORMAT,
+            "version": VERSION,
+            "description": (
+                "Feed-forward model of one bellows module: per bellows b, "
+                "P_b = sum_j c[b][j](P_agr) * term_j(ax_deg, ay_deg) with terms "
+                f"{list(SURFACE_TERMS)}, and c[b][j](P_agr) = sum_k coefficients[b][j][k] "
+                "* s**k, s = (P_agr - p_agr_centre_bar) / p_agr_half_span_bar. "
+                "Pressures in bar, tilts in degrees."),
+            "surface_terms": list(SURFACE_TERMS),
+            "poly_order": POLY_ORDER,
+            "p_agr_centre_bar": self.p_agr_centre_bar,
+            "p_agr_half_span_bar": self.p_agr_half_span_bar,
+            "validity": {
+                "p_agr_range_bar": list(v.p_agr_range_bar),
+                "tilt_x_range_deg": list(v.tilt_x_range_deg),
+                "tilt_y_range_deg": list(v.tilt_y_range_deg),
+            },
+            "coefficients": self.coefficients.tolist(),
+            "provenance": self.provenance,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict, source: str = "<dict>") -> FeedForwardModel:
+        """Rebuild a model from :meth:`to_dict` output.
+
+        Raises:
+            FeedForwardFileError: On another format, an unknown version or a missing field.
+        """
+        if not isinstance(data, dict) or data.get("format") != FORMAT:
+            raise FeedForwardFileError(source, f"not a feed-forward model (format != {FORMAT!r})")
+        if data.get("version") != VERSION:
+            raise FeedForwardFileError(
+                source, f"unsupported version {data.get('version')!r}; this build reads {VERSION}")
+        try:
+            v = data["validity"]
+            return cls(
+                coefficients=np.array(data["coefficients"], dtype=float),
+                p_agr_centre_bar=float(data["p_agr_centre_bar"]),
+                p_agr_half_span_bar=float(data["p_agr_half_span_bar"]),
+                validity=Validity(tuple(v["p_agr_range_bar"]), tuple(v["tilt_x_range_deg"]),
+                                  tuple(v["tilt_y_range_deg"])),
+                provenance=dict(data.get("provenance", {})),
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise FeedForwardFileError(source, f"malformed model: {exc}") from None
+
+    def save(self, path: str | Path) -> None:
+        """Write the model as JSON."""
+        Path(path).write_text(json.dumps(self.to_dict(), indent=1) + "\n")
+
+    @classmethod
+    def load(cls, path: str | Path) -> FeedForwardModel:
+        """Read a model written by :meth:`save`.
+
+        Raises:
+            FeedForwardFileError: If the file is missing or malformed.
+        """
+        p = Path(path)
+        try:
+            text = p.read_text()
+        except OSError as exc:
+            raise FeedForwardFileError(str(p), f"cannot read: {exc.strerror}") from None
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise FeedForwardFileError(str(p), f"invalid JSON at line {exc.lineno}") from None
+        return cls.from_dict(data, str(p))
+
+
+def default_model_path(profile_name: str = "pneutrunk") -> Path:
+    """Path of the calibrated model shipped for a built-in profile."""
+    data = resources.files("pneutrunk.modules.calibration") / "data"
+    return Path(str(data / f"{profile_name}_ff.json"))
+
+
+def load_default_model(profile_name: str = "pneutrunk") -> FeedForwardModel:
+    """The calibrated feed-forward model shipped with the package for a built-in profile."""
+    path = default_model_path(profile_name)
+    if not path.exists():
+        raise FeedForwardFileError(str(path), f"no shipped model for profile '{profile_name}'")
+    return FeedForwardModel.load(path)
+
+
+def fit_coefficient_polynomials(levels_bar: np.ndarray, surface_coeffs: np.ndarray,
+                                validity: Validity, provenance: dict,
+                                weights: np.ndarray | None = None) -> FeedForwardModel:
+    """Second regression step: each surface coefficient as a 7th-order polynomial of P_agr.
+
+    Args:
+        levels_bar: Aggregate pressure levels ``(L,)`` [bar], ``L >= 8``.
+        surface_coeffs: First-step coefficients ``(L, 3, 6)``.
+        validity: Range to record.
+        provenance: Provenance to record.
+        weights: Optional least-squares weight of each level ``(L,)`` (e.g. the inverse
+            variance of its first-step fit); ``None`` weighs all levels equally.
+
+    Returns:
+        The fitted model.
+    """
+    levels = np.asarray(levels_bar, dtype=float)
+    if levels.size < POLY_ORDER + 1:
+        raise InvalidInputError("levels_bar",
+                                f"need at least {POLY_ORDER + 1} levels for a 7th-order fit")
+    centre = 0.5 * (levels.min() + levels.max())
+    half = 0.5 * (levels.max() - levels.min())
+    s = (levels - centre) / half
+    vander = s[:, None] ** np.arange(POLY_ORDER + 1)
+    flat = np.asarray(surface_coeffs, float).reshape(levels.size, -1)
+    if weights is not None:
+        w = np.asarray(weights, dtype=float)
+        if w.shape != levels.shape or not np.all(np.isfinite(w)) or np.any(w < 0):
+            raise InvalidInputError("weights", "need one finite weight >= 0 per level")
+        root = np.sqrt(w)[:, None]
+        vander, flat = vander * root, flat * root
+    sol, *_ = np.linalg.lstsq(vander, flat, rcond=None)
+    coeffs = sol.T.reshape(3, len(SURFACE_TERMS), POLY_ORDER + 1)
+    return FeedForwardModel(coeffs, float(centre), float(half), validity, provenance)

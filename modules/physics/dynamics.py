@@ -1,0 +1,249 @@
+"""Forward dynamics of a chain of bellows modules on Pinocchio (DESIGN 4.2).
+
+Joint torques come from the bellows forces through ``dl/dq`` (virtual work), plus bending
+stiffness, joint damping, mechanical stops and optional external wrenches; gravity and the
+coupled rigid-body dynamics of the whole chain are Pinocchio's ``aba``. Each bellows has
+its own regulator lag, hysteresis (play operator) and viscoelastic creep state. Integration
+is fixed-step semi-implicit Euler (1 kHz default: the stiffest mode is about 100 rad/s).
+
+One module is a chain of length one: the single-module twin and the cascade twin both
+use :class:`ChainDynamics` unchanged.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from pneutrunk.modules.errors import InvalidInputError
+from pneutrunk.modules.physics.forces import bellows_torques, integrate, pack_parameters
+from pneutrunk.modules.physics.multibody import ChainModel
+from pneutrunk.modules.physics.regulator import RegulatorBank
+
+
+@dataclass(frozen=True)
+class ExternalWrench:
+    """A wrench applied at the origin of a frame, expressed in world orientation.
+
+    Attributes:
+        frame: Frame name (e.g. ``m1_top`` or ``tip``).
+        force_n: Force [N].
+        torque_nm: Torque [N m].
+    """
+
+    frame: str
+    force_n: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    torque_nm: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+class BellowsForceModel:
+    """Bellows lengths, forces and joint torques of every module of a chain.
+
+    Args:
+        chain: The chain model (its profiles give geometry and bellows parameters).
+    """
+
+    def __init__(self, chain: ChainModel) -> None:
+        self.module_count = chain.module_count
+        self.params, self.top_points_m, self.base_points_m = pack_parameters(chain.profiles)
+        self._relaxed = np.ones(self.module_count)
+        self._zero_rates = np.zeros((self.module_count, 2))
+        self.last_forces_n = np.zeros((self.module_count, 3))
+
+    def heights(self, tilts_rad: np.ndarray) -> np.ndarray:
+        """Bellows heights ``z`` (attachment distance minus fittings) ``(N, 3)`` [m]."""
+        from pneutrunk.modules.kinematics import bellows_kinematics_arrays
+
+        lengths, _ = bellows_kinematics_arrays(
+            tilts_rad[:, 0], tilts_rad[:, 1], self.top_points_m, self.base_points_m,
+            self.params[:, 0], self.params[:, 1])
+        return lengths - self.params[:, 2:3]
+
+    def torques(self, tilts_rad: np.ndarray, rates_rad_s: np.ndarray, pressure_bar: np.ndarray,
+                slider_m: np.ndarray, creep_m: np.ndarray, creep_gain: np.ndarray,
+                update_state: bool, out: np.ndarray) -> np.ndarray:
+        """Joint torques ``(N, 2)`` [N m] into ``out`` (see :func:`bellows_torques`)."""
+        bellows_torques(tilts_rad, rates_rad_s, pressure_bar, slider_m, creep_m, creep_gain,
+                        self.params, self.top_points_m, self.base_points_m, update_state, out,
+                        self.last_forces_n)
+        return out
+
+    def static_torques(self, tilts_rad: np.ndarray, pressure_bar: np.ndarray,
+                       slider_m: np.ndarray | None = None) -> np.ndarray:
+        """Joint torques at rest ``(N, 2)`` [N m] with the creep arm relaxed.
+
+        With ``slider_m`` the hysteresis element acts as after a quasi-static move from that
+        memory state; without, it is relaxed at the current heights.
+        """
+        tilts = np.ascontiguousarray(tilts_rad, dtype=float)
+        slider = self.heights(tilts) if slider_m is None else np.array(slider_m, dtype=float)
+        creep = np.zeros_like(slider)
+        out = np.empty((self.module_count, 2))
+        bellows_torques(tilts, self._zero_rates, np.ascontiguousarray(pressure_bar, float),
+                        slider, creep, self._relaxed, self.params, self.top_points_m,
+                        self.base_points_m, False, out, np.empty((self.module_count, 3)))
+        return out
+
+
+class ChainDynamics:
+    """The physical chain: regulators, bellows, rigid bodies, integrated at a fixed step.
+
+    Args:
+        chain: Chain model (Pinocchio model and profiles).
+        dt_s: Integration step [s].
+
+    Attributes:
+        time_s: Simulated time [s].
+        q: Pinocchio configuration.
+        v: Pinocchio velocity.
+        setpoint_bar: Regulator setpoints ``(N, 3)`` in geometric bellows order [bar].
+    """
+
+    def __init__(self, chain: ChainModel, dt_s: float = 1e-3) -> None:
+        if not (np.isfinite(dt_s) and 0 < dt_s <= 0.01):
+            raise InvalidInputError("dt_s", f"integration step must be in (0, 0.01] s, got {dt_s}")
+        self.chain = chain
+        self.model = chain.model
+        self.data = chain.model.createData()
+        self.dt_s = float(dt_s)
+        self.forces = BellowsForceModel(chain)
+        self.regulators = RegulatorBank([p.regulator for p in chain.profiles])
+        n = chain.module_count
+        self._idx = chain.tilt_q_index
+        self._flat_idx = chain.tilt_q_index.reshape(-1)
+        creep_time = np.array([p.bellows.creep_time_s for p in chain.profiles])
+        self._creep_gain = (self.dt_s / creep_time) / (1.0 + self.dt_s / creep_time)
+        self._tilts = np.zeros((n, 2))
+        self._rates = np.zeros((n, 2))
+        self._tau_tilt = np.zeros((n, 2))
+        self._tau = np.zeros(self.model.nv)
+        self.setpoint_bar = np.zeros((n, 3))
+        self._wrenches: tuple[tuple[int, int, ExternalWrench], ...] = ()
+        self.reset()
+
+    # -- state ------------------------------------------------------------------------------
+    @property
+    def pressure_bar(self) -> np.ndarray:
+        """Actual bellows pressures ``(N, 3)`` [bar]."""
+        return self.regulators.pressure_bar
+
+    @property
+    def tilts_rad(self) -> np.ndarray:
+        """Tilts ``(N, 2)`` as ``(alpha_x, alpha_y)`` [rad]."""
+        return self.q[self._idx]
+
+    @property
+    def tilt_rates_rad_s(self) -> np.ndarray:
+        """Tilt rates ``(N, 2)`` [rad/s]."""
+        return self.v[self._idx]
+
+    @property
+    def bellows_forces_n(self) -> np.ndarray:
+        """Axial bellows forces of the last step ``(N, 3)`` [N]."""
+        return self.forces.last_forces_n
+
+    def bellows_heights_m(self) -> np.ndarray:
+        """Current bellows heights ``(N, 3)`` [m]."""
+        return self.forces.heights(self.tilts_rad)
+
+    def reset(self, tilts_rad: np.ndarray | None = None,
+              pressure_bar: np.ndarray | None = None,
+              slider_m: np.ndarray | None = None) -> None:
+        """Put the chain at rest at the given tilts and pressures.
+
+        Args:
+            tilts_rad: Tilts ``(N, 2)`` [rad] (zero by default).
+            pressure_bar: Pressures and setpoints ``(N, 3)`` [bar] (zero by default).
+            slider_m: Hysteresis memory ``(N, 3)`` [m] (relaxed at the tilts by default).
+        """
+        n = self.chain.module_count
+        tilts = np.zeros((n, 2)) if tilts_rad is None else np.asarray(tilts_rad, float)
+        self.q = self.chain.tilts_to_q(tilts)
+        self.v = np.zeros(self.model.nv)
+        pressure = np.zeros((n, 3)) if pressure_bar is None else np.asarray(pressure_bar, float)
+        self.regulators.pressure_bar[:] = pressure
+        self.setpoint_bar[:] = pressure
+        z = self.forces.heights(tilts)
+        self.slider_m = z.copy() if slider_m is None else np.array(slider_m, dtype=float)
+        self.creep_m = z.copy()
+        self.time_s = 0.0
+
+    def set_setpoints(self, pressure_bar: np.ndarray) -> None:
+        """Command the regulators (geometric bellows order), shape ``(N, 3)`` [bar].
+
+        The regulators clamp to their working range themselves; this only rejects what no
+        regulator could be sent.
+
+        Raises:
+            InvalidInputError: On a wrong shape or a NaN/infinite pressure (the previous
+                setpoints stay in force).
+        """
+        p = np.asarray(pressure_bar, dtype=float)
+        if p.shape != self.setpoint_bar.shape:
+            raise InvalidInputError("pressures_bar",
+                                    f"expected shape {self.setpoint_bar.shape}, got {p.shape}")
+        if not np.all(np.isfinite(p)):
+            bad = tuple(np.argwhere(~np.isfinite(p))[0])
+            raise InvalidInputError(
+                "pressures_bar", f"module {bad[0] + 1} bellows {bad[1] + 1} is {p[bad]}")
+        self.setpoint_bar[:] = p
+
+    def set_external_wrenches(self, wrenches: Sequence[ExternalWrench]) -> None:
+        """Replace the external wrenches (world orientation, applied at frame origins).
+
+        Raises:
+            InvalidInputError: If a frame does not exist (the message lists the valid ones).
+        """
+        resolved = []
+        for w in wrenches:
+            if not self.model.existFrame(w.frame):
+                names = ", ".join(f.name for f in self.model.frames)
+                raise InvalidInputError("frame", f"unknown frame '{w.frame}'; valid: {names}")
+            fid = self.model.getFrameId(w.frame)
+            resolved.append((fid, self.model.frames[fid].parentJoint, w))
+        self._wrenches = tuple(resolved)
+
+    def _external_forces(self) -> list[pin.Force]:
+        pin.framesForwardKinematics(self.model, self.data, self.q)
+        fext = [pin.Force.Zero() for _ in range(self.model.njoints)]
+        for fid, joint, w in self._wrenches:
+            # Wrench at the frame origin, world orientation -> about the world origin -> joint.
+            f_origin = pin.SE3(np.eye(3), self.data.oMf[fid].translation).act(
+                pin.Force(np.asarray(w.force_n, float), np.asarray(w.torque_nm, float)))
+            fext[joint] = fext[joint] + self.data.oMi[joint].actInv(f_origin)
+        return fext
+
+    # -- dynamics ---------------------------------------------------------------------------
+    def step(self, steps: int = 1) -> None:
+        """Advance the chain by ``steps`` integration steps.
+
+        Raises:
+            FloatingPointError: If the state became non-finite (a diverged simulation).
+        """
+        dt = self.dt_s
+        idx = self._flat_idx
+        model, data = self.model, self.data
+        tilts, rates, tau_tilt, tau = self._tilts, self._rates, self._tau_tilt, self._tau
+        forces, regulators = self.forces, self.regulators
+        for _ in range(steps):
+            regulators.step(self.setpoint_bar, dt)
+            tilts.reshape(-1)[:] = self.q[idx]
+            rates.reshape(-1)[:] = self.v[idx]
+            forces.torques(tilts, rates, regulators.pressure_bar, self.slider_m, self.creep_m,
+                           self._creep_gain, True, tau_tilt)
+            tau[idx] = tau_tilt.reshape(-1)
+            if self._wrenches:
+                a = pin.aba(model, data, self.q, self.v, tau, self._external_forces())
+            else:
+                a = pin.aba(model, data, self.q, self.v, tau)
+            integrate(self.q, self.v, a, dt)  # revolute joints: q lives in R^n
+        self.time_s += steps * dt
+        if not (np.all(np.isfinite(self.q)) and np.all(np.isfinite(self.v))):
+            raise FloatingPointError("chain dynamics diverged (non-finite state)")
+
+    def run(self, duration_s: float) -> None:
+        """Advance by ``duration_s`` (rounded to whole steps) [s]."""
+        self.step(int(round(duration_s / self.dt_s)))

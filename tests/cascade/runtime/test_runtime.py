@@ -1,0 +1,176 @@
+"""Closed loop on the twin: resolver, per-module FFvI, safety layers, shared chain physics."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from pneutrunk.cascade.config import ChainConfig
+from pneutrunk.cascade.goals import PoseGoal, PositionGoal
+from pneutrunk.cascade.runtime.run_log import read_run_log
+from pneutrunk.cascade.runtime.runtime import Chain, ChainRuntimeError
+from pneutrunk.modules.hardware.adapter import ModuleAdapter, ModuleReading
+from pneutrunk.modules.hardware.safety import FaultCode
+from pneutrunk.modules.hardware.sim import SimFaultInjection, SimulatedChain
+
+PATTERN = ((4.0, -3.0), (-2.0, 3.5), (3.0, 2.0))
+
+
+def reachable_goal(chain: Chain) -> PoseGoal:
+    """The tool pose of a tilt set well inside every module's range (scaled for long chains)."""
+    n = chain.module_count
+    scale = min(1.0, 3.0 / n)
+    tilts = np.radians([PATTERN[k % 3] for k in range(n)]) * scale
+    return PoseGoal.from_se3(chain.built.model.tip_pose(tilts))
+
+
+@pytest.mark.parametrize("n", [1, 3, 6])
+def test_reachable_goal_reached_within_2mm_1deg_pressures_in_range(n: int, tmp_path) -> None:
+    log = tmp_path / "run.jsonl"
+    with Chain(ChainConfig(name=f"c{n}", module_count=n), log_path=log) as chain:
+        assert chain.home()
+        outcome = chain.move_to(reachable_goal(chain), timeout_s=20.0)
+    assert outcome.resolver_status in ("reached", "clamped")
+    assert outcome.settled
+    assert outcome.position_err_mm <= 2.0
+    assert outcome.orientation_err_deg <= 1.0
+    assert outcome.status == outcome.resolver_status
+    low, high = outcome.pressure_range_bar
+    assert 0.0 <= low and high <= 5.0  # the twin's bellows pressures, every physics step
+    run = read_run_log(log)
+    assert run.end["reason"] == "completed"
+    assert run.command_bar.min() >= 0.0 and run.command_bar.max() <= 5.0
+    assert run.tilt_deg.shape[1] == n and len(run.time_s) > 100
+    assert outcome.faults == ()
+
+
+def test_stiffness_goal_changes_p_agr_and_keeps_pose() -> None:
+    with Chain(ChainConfig(name="c3", module_count=3)) as chain:
+        chain.home()
+        goal = reachable_goal(chain)
+        soft = chain.move_to(goal)
+        # A stiffer level inside every module's calibrated P_agr range.
+        level = min(r[1] for r in chain.built.p_agr_range_bar) - 0.5
+        stiff = chain.move_to(PoseGoal.from_se3(chain.built.model.tip_pose(
+            chain.reference_tilts_rad), stiffness_bar=(level,) * 3))
+    assert level > 9.5
+    assert soft.stiffness_bar == pytest.approx((9.0, 9.0, 9.0), abs=1e-3)
+    assert stiff.stiffness_bar == pytest.approx((level,) * 3, abs=1e-3)
+    assert np.allclose(stiff.measured_p_agr_bar, level, atol=0.2)
+    assert stiff.position_err_mm <= 2.0 and stiff.status == "reached"
+
+
+def test_unreachable_goal_is_flagged_and_pressures_stay_in_range() -> None:
+    with Chain(ChainConfig(name="c3", module_count=3)) as chain:
+        chain.home()
+        outcome = chain.move_to(PositionGoal((0.4, 0.0, 0.2)), timeout_s=8.0)
+    assert outcome.status == "unreachable"
+    assert outcome.position_err_mm > 100.0
+    assert 0.0 <= outcome.pressure_range_bar[0] and outcome.pressure_range_bar[1] <= 5.0
+
+
+def test_timing_statistics() -> None:
+    with Chain(ChainConfig(name="c2", module_count=2)) as chain:
+        chain.run(1.0)
+        stats = chain.timing()
+    assert stats.cycles == 100 and stats.period_ms == pytest.approx(10.0)
+    assert 0.0 < stats.median_ms <= stats.p99_ms <= stats.max_ms
+    assert stats.overruns == int(np.sum(np.asarray(chain._cycle_times_s) * 1e3 > 10.0))
+
+
+def test_step_needs_start_and_close_vents() -> None:
+    chain = Chain(ChainConfig(name="c1", module_count=1))
+    with pytest.raises(ChainRuntimeError):
+        chain.step()
+    chain.start()
+    chain.run(1.0)
+    assert chain.sim.dynamics.setpoint_bar.sum() > 1.0
+    chain.close()
+    np.testing.assert_allclose(chain.sim._setpoints_bar, 0.0)  # vented: the safe state
+    with pytest.raises(ChainRuntimeError):
+        chain.step()
+
+
+def test_interrupt_keeps_the_log(tmp_path) -> None:
+    log = tmp_path / "run.jsonl"
+    with pytest.raises(KeyboardInterrupt), Chain(ChainConfig(name="c1", module_count=1),
+                                                 log_path=log) as chain:
+        chain.run(0.5)
+        raise KeyboardInterrupt
+    run = read_run_log(log)
+    assert run.end["reason"] == "interrupted" and len(run.time_s) == 50
+
+
+def test_injected_link_loss_faults_only_that_module() -> None:
+    with Chain(ChainConfig(name="c3", module_count=3)) as chain:
+        chain.home()
+        chain.sim.inject(1, SimFaultInjection(link_lost=True))
+        outcome = chain.move_to(reachable_goal(chain), timeout_s=3.0)
+    assert chain.modules[1].fault.code is FaultCode.WATCHDOG
+    assert chain.modules[0].fault is None and chain.modules[2].fault is None
+    assert any(f.startswith("m2: watchdog") for f in outcome.faults)
+    assert outcome.status == "missed"
+
+
+class WallClockTwin(ModuleAdapter):
+    """A hardware stand-in: a twin that lives on the wall clock, not on the loop's steps."""
+
+    def __init__(self, sim: SimulatedChain) -> None:
+        super().__init__("hw1")
+        self.sim = sim
+        self.inner = sim.adapters()[0]
+        self.t0 = time.monotonic()
+
+    def now_s(self) -> float:
+        return time.monotonic() - self.t0
+
+    @property
+    def pressure_limit_bar(self) -> float:
+        return self.inner.pressure_limit_bar
+
+    def on_configure(self) -> None:
+        self.inner.configure()
+
+    def on_activate(self) -> None:
+        self.inner.activate()
+
+    def on_error(self, reason: str) -> None:
+        self.inner.error(reason)
+
+    def on_read(self) -> ModuleReading:
+        lag = self.now_s() - self.sim.time_s
+        if lag > 0:
+            self.sim.advance(lag)  # the physics ran while the loop waited
+        return self.inner.read()
+
+    def on_write(self, pressures_bar: np.ndarray) -> None:
+        self.inner.write(pressures_bar)
+
+
+def test_a_hardware_adapter_drops_in() -> None:
+    config = ChainConfig(name="hw", module_count=1)
+    sim = SimulatedChain(Chain(config).built.model, seed=4)
+    hardware = WallClockTwin(sim)
+    with Chain(config, adapters=[hardware]) as chain:
+        assert chain.sim is None and chain.realtime
+        t0 = time.monotonic()
+        chain.run(0.6)
+        elapsed = time.monotonic() - t0
+        goal = PoseGoal.from_se3(chain.built.model.tip_pose(np.radians([[3.0, -2.0]])))
+        outcome = chain.move_to(goal, timeout_s=6.0)
+    assert elapsed >= 0.55  # paced to the wall clock
+    assert outcome.faults == () and outcome.position_err_mm < 2.0
+
+
+def test_adapter_count_must_match() -> None:
+    with pytest.raises(ChainRuntimeError, match="2 adapters"):
+        Chain(ChainConfig(name="hw", module_count=1), adapters=[object(), object()])
+
+
+def test_warns_when_a_base_module_cannot_be_made_stiff_enough() -> None:
+    heavy = ChainConfig(name="heavy", module_count=6, payload={"mass_kg": 3.0})
+    warnings = Chain(heavy).warnings
+    assert warnings and warnings[0].startswith("module 1 needs P_agr")
+    assert Chain(ChainConfig(name="light", module_count=2)).warnings == ()
