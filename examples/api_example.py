@@ -20,9 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pneutrunk.cascade.config import default_config, load_config
-from pneutrunk.cascade.goals import AxisGoal, PoseGoal, PositionGoal
-from pneutrunk.cascade.runtime.runtime import Chain
+from pneutrunk.cascade import AxisGoal, Chain, PoseGoal, PositionGoal, default_config, load_config
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -36,7 +34,7 @@ def main(argv: list[str] | None = None) -> int:
     config = default_config() if args.config is None else load_config(args.config)
     viewer = None
     if args.viz:
-        from pneutrunk.cascade.model import build_chain
+        from pneutrunk.cascade import build_chain
         from pneutrunk.cascade.viewer import ChainViewer
 
         viewer = ChainViewer(build_chain(config).model)

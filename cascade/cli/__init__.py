@@ -13,10 +13,22 @@ import os
 import pkgutil
 import sys
 from collections.abc import Sequence
+from typing import Any, Protocol
 
 EXIT_OK = 0
 EXIT_FAILURE = 1
 EXIT_USAGE = 2
+
+
+class Subcommands(Protocol):
+    """What a ``cmd_*`` module's ``register`` receives: ``add_subparsers()``'s result.
+
+    argparse's own class for it is private (``_SubParsersAction``), so the CLI names the one
+    method it uses.
+    """
+
+    def add_parser(self, name: str, **kwargs: Any) -> argparse.ArgumentParser:
+        """Add the subcommand ``name``; keyword arguments as for ``ArgumentParser``."""
 
 
 def _command_modules() -> list[str]:

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import argparse
 
+from pneutrunk.cascade.cli import Subcommands
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+
+def register(subparsers: Subcommands) -> None:
     """Add ``bench``."""
     parser = subparsers.add_parser(
         "bench", help="benchmark the resolver against pin-pink on the same goals",

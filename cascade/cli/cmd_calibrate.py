@@ -7,12 +7,13 @@ import json
 import sys
 from pathlib import Path
 
+from pneutrunk.cascade.cli import Subcommands
 from pneutrunk.cascade.cli.output import format_table, print_json, progress_bar
 
 PAPER_COLUMNS = "alpha_x_deg,alpha_y_deg,p1_bar,p2_bar,p3_bar"
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: Subcommands) -> None:
     """Add ``calibrate``."""
     from pneutrunk.modules.calibration.algorithm1 import Algorithm1Params
 

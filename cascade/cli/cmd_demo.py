@@ -6,10 +6,11 @@ import argparse
 import sys
 from pathlib import Path
 
+from pneutrunk.cascade.cli import Subcommands
 from pneutrunk.cascade.cli.output import format_table, print_json, progress_bar
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: Subcommands) -> None:
     """Add ``demo``."""
     parser = subparsers.add_parser(
         "demo", help="drive a simulated chain through scripted end-effector goals",

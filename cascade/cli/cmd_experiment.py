@@ -7,12 +7,13 @@ import json
 import time
 from pathlib import Path
 
+from pneutrunk.cascade.cli import Subcommands
 from pneutrunk.cascade.cli.output import format_table, print_json, progress_bar
 
 CHOICES = ("step", "sine", "stiffness", "load", "gain", "all")
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: Subcommands) -> None:
     """Add ``experiment``."""
     parser = subparsers.add_parser(
         "experiment", help="reproduce the paper's experiments on the module twin",

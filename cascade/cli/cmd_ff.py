@@ -6,10 +6,11 @@ import argparse
 
 import numpy as np
 
+from pneutrunk.cascade.cli import Subcommands
 from pneutrunk.cascade.cli.output import print_json
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: Subcommands) -> None:
     """Add ``ff``."""
     parser = subparsers.add_parser(
         "ff", help="evaluate a feed-forward model on a table of references",

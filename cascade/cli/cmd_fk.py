@@ -5,8 +5,10 @@ from __future__ import annotations
 import argparse
 import math
 
+from pneutrunk.cascade.cli import Subcommands
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+
+def register(subparsers: Subcommands) -> None:
     """Add ``fk``."""
     parser = subparsers.add_parser(
         "fk", help="forward kinematics: tip pose at given module tilts",

@@ -5,10 +5,11 @@ from __future__ import annotations
 import argparse
 import math
 
+from pneutrunk.cascade.cli import Subcommands
 from pneutrunk.cascade.cli.goal_args import add_goal_arguments, goal_from_args
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: Subcommands) -> None:
     """Add ``resolve``."""
     parser = subparsers.add_parser(
         "resolve", help="split an end-effector goal into per-module targets (OSQP resolver)",

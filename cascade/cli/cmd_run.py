@@ -7,11 +7,12 @@ import math
 import sys
 from pathlib import Path
 
+from pneutrunk.cascade.cli import Subcommands
 from pneutrunk.cascade.cli.goal_args import add_goal_arguments, goal_from_args
 from pneutrunk.cascade.cli.output import format_table, print_json
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: Subcommands) -> None:
     """Add ``run``."""
     parser = subparsers.add_parser(
         "run", help="drive a configured chain to one end-effector goal",

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import argparse
 
+from pneutrunk.cascade.cli import Subcommands
 from pneutrunk.cascade.cli.output import print_json, progress_bar
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: Subcommands) -> None:
     """Add ``sweep``."""
     parser = subparsers.add_parser(
         "sweep", help="sweep the twin over the pressure grid and write a point cloud")

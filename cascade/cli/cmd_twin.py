@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import argparse
 
+from pneutrunk.cascade.cli import Subcommands
 from pneutrunk.cascade.cli.output import format_table, print_json, progress_bar
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: Subcommands) -> None:
     """Add ``twin`` and its ``report`` action."""
     parser = subparsers.add_parser("twin", help="inspect the simulated module twin")
     actions = parser.add_subparsers(dest="action", metavar="ACTION")

@@ -6,8 +6,10 @@ import argparse
 import sys
 from pathlib import Path
 
+from pneutrunk.cascade.cli import Subcommands
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+
+def register(subparsers: Subcommands) -> None:
     """Add ``urdf``."""
     parser = subparsers.add_parser(
         "urdf", help="write the URDF of a configured chain",
