@@ -20,3 +20,12 @@ def test_ci_runs_the_readme_test_command():
     blocks = _bash_blocks((ROOT / "README.md").read_text())
     test_command = next(b for b in blocks if "pytest" in b)
     assert test_command in (ROOT / ".ci" / "run").read_text()
+
+
+def test_readme_python_example_runs_and_reaches_its_goal(tmp_path, monkeypatch, capsys):
+    blocks = re.findall(r"```python\n(.*?)```", (ROOT / "README.md").read_text(), flags=re.S)
+    assert blocks, "the README shows the Python API"
+    monkeypatch.chdir(tmp_path)
+    exec(compile(blocks[0], "README.md", "exec"), {})
+    status = capsys.readouterr().out.split()[0]
+    assert status == "reached"
