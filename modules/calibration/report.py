@@ -327,31 +327,48 @@ def plot_algorithm1_vs_model(model: FeedForwardModel, cloud: PointCloud, path: s
     return out
 
 
+@dataclass(frozen=True)
+class ReportSettings:
+    """How a calibration is measured.
+
+    Attributes:
+        bands_bar: Centres of the aggregate bands [bar].
+        half_width_bar: Half width of every band [bar].
+        heldout_fraction: Fraction of the cloud held out of the second calibration.
+        seed: Seed of the split.
+        forward_degree: Degree of the forward model of the round trip.
+        pressure_max_bar: Regulator range used to clip round-trip pressures [bar].
+    """
+
+    bands_bar: tuple[float, ...] = DEFAULT_BANDS_BAR
+    half_width_bar: float = 1.5
+    heldout_fraction: float = 0.2
+    seed: int = 0
+    forward_degree: int = 5
+    pressure_max_bar: float = 5.0
+
+
 def build_report(model: FeedForwardModel, cloud: PointCloud,
                  settings: CalibrationSettings = DEFAULT_SETTINGS,
-                 bands_bar: tuple[float, ...] = DEFAULT_BANDS_BAR, half_width_bar: float = 1.5,
-                 heldout_fraction: float = 0.2, seed: int = 0, forward_degree: int = 5,
+                 report: ReportSettings = ReportSettings(),
                  anfis: AnfisSettings | None = DEFAULT_ANFIS,
-                 plot_dir: str | Path | None = None, pressure_max_bar: float = 5.0
-                 ) -> CalibrationReport:
+                 plot_dir: str | Path | None = None) -> CalibrationReport:
     """Measure a calibrated model against its cloud.
 
     Args:
         model: The model calibrated from ``cloud`` with ``settings``.
         cloud: The cloud.
         settings: The calibration settings (reused for the held-out calibration).
-        bands_bar: Centres of the aggregate bands [bar].
-        half_width_bar: Half width of every band [bar].
-        heldout_fraction: Fraction of the cloud held out of the second calibration.
-        seed: Seed of the split.
-        forward_degree: Degree of the forward model of the round trip.
+        report: Bands, held-out split and round-trip settings of the measurement.
         anfis: ANFIS settings (trained on the band of its settings); ``None`` skips it.
         plot_dir: Directory of the PNG plot (``None``: no plot).
-        pressure_max_bar: Regulator range used to clip round-trip pressures [bar].
 
     Returns:
         The report.
     """
+    bands_bar, half_width_bar = report.bands_bar, report.half_width_bar
+    heldout_fraction, forward_degree = report.heldout_fraction, report.forward_degree
+    seed, pressure_max_bar = report.seed, report.pressure_max_bar
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     train, test = split_cloud(cloud, heldout_fraction, seed)

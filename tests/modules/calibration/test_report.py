@@ -11,6 +11,7 @@ from pneutrunk.modules.calibration.anfis import AnfisSettings
 from pneutrunk.modules.calibration.pointcloud import PointCloud
 from pneutrunk.modules.calibration.regression import CalibrationSettings, ReferenceGrid, calibrate
 from pneutrunk.modules.calibration.report import (
+    ReportSettings,
     TiltForwardModel,
     band_errors,
     build_report,
@@ -60,9 +61,10 @@ def test_band_errors_measure_a_known_offset(calibrated, exact_cloud):
 
 def test_full_report(calibrated, exact_cloud, tmp_path):
     model, settings = calibrated
-    report = build_report(model, exact_cloud, settings, bands_bar=(6.0, 9.0),
+    report = build_report(model, exact_cloud, settings,
+                          ReportSettings(bands_bar=(6.0, 9.0), forward_degree=3),
                           anfis=AnfisSettings(n_mfs=3, epochs=1, band_centre_bar=6.0),
-                          forward_degree=3, plot_dir=tmp_path)
+                          plot_dir=tmp_path)
     data = json.loads(json.dumps(report.to_dict()))  # JSON-serialisable
     assert data["source_sha256"] == exact_cloud.sha256
     band6 = report.band(6.0)
