@@ -1,0 +1,1 @@
+"""The OSQP cascade resolver: end-effector goal -> per-module tilt and P_agr targets."""
