@@ -1,1 +1,1 @@
-"""The cascade run loop (:class:`~pneutrunk.cascade.runtime.runtime.Chain`), its load compensation and run log."""
+"""The cascade run loop (:class:`~pneutrunk.cascade.runtime.runtime.Chain`), load compensation, run log."""
