@@ -1,1 +1,4 @@
-"""The cascade run loop (:class:`~pneutrunk.cascade.runtime.runtime.Chain`), load compensation, run log."""
+"""The cascade run loop (:class:`~pneutrunk.cascade.runtime.runtime.Chain`).
+
+Also its load compensation and run log.
+"""
