@@ -203,7 +203,8 @@ class Chain:
                 raise ChainRuntimeError(f"unknown adapter(s) {sorted(unknown)}; available: "
                                         "sim (or pass adapters=)")
             self.sim: SimulatedChain | None = SimulatedChain(
-                self.built.model, physics_dt_s=1.0 / rates.physics_rate_hz, seed=seed)
+                self.built.model, physics_dt_s=1.0 / rates.physics_rate_hz, seed=seed,
+                control_period_s=self.control_period_s)
             adapters = self.sim.adapters()
         else:
             if len(adapters) != n:

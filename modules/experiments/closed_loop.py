@@ -5,17 +5,21 @@ class of a B&R PLC that the lab's controller would be placed in (task class #1, 
 default). It is also what the plant needs: the regulators' fill time constant is 60 ms
 and the fastest tilt rise about 0.4 s, so a 10 ms period is more than 6 samples per
 regulator time constant; the hold and the I/O delay (15 ms together) cost about 3 deg of
-phase at the integral loop's crossover (about 4 rad/s with ``K_i = 350``). Commands go
-out through a zero-order hold; by default with one period of I/O delay, as a PLC writes
-its outputs at the end of the cycle in which it read the inputs. Measured on the step
+phase at the integral loop's crossover (about 4 rad/s with ``K_i = 350``). Measured on the step
 experiment (FFvI defaults, sum of IAE over the four transitions): 20.0 / 16.3 / 15.5 /
 15.4 deg s at 20 / 50 / 100 / 200 Hz, so 100 Hz is within 1 % of twice the rate and 20 Hz
 is not.
 
+I/O timing: the one model of every run loop (:mod:`~pneutrunk.modules.hardware.output_latch`,
+shared with the chain's ``sim`` adapter): a command written in control cycle ``k`` reaches the
+regulators at the start of cycle ``k + 1`` and is held there (zero-order hold), as the PLC's
+10 ms task writes its outputs at the end of the cycle in which it read the inputs.
+
 Each control period: read the potentiometers (noise, ADC steps), call
-``controller.update``, queue the command, apply the command that is due, and advance the
-twin ``rate`` physics steps. An optional disturbance (e.g. the load rig) is re-evaluated at
-every physics step from the true state and applied as external wrenches.
+``controller.update``, write the command to the output latch, hand the twin the command that
+is due (the previous cycle's), and advance the twin ``rate`` physics steps. An optional
+disturbance (e.g. the load rig) is re-evaluated at every physics step from the true state and
+applied as external wrenches.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ import numpy as np
 
 from pneutrunk.modules.control.base import TiltController
 from pneutrunk.modules.errors import InvalidInputError
+from pneutrunk.modules.hardware.output_latch import OutputLatch
 from pneutrunk.modules.physics.dynamics import ExternalWrench
 from pneutrunk.modules.twin.module_twin import ModuleTwin
 
@@ -40,22 +45,17 @@ Event = tuple[float, Callable[[float, TiltController], None]]
 
 @dataclass(frozen=True)
 class LoopConfig:
-    """Timing of the closed loop.
+    """Timing of the closed loop (the I/O delay is the shared one-cycle model).
 
     Attributes:
         control_rate_hz: Controller rate [Hz]; must divide the physics rate.
-        io_delay_cycles: Control periods between reading the sensors and the command
-            reaching the regulators (0 or more).
     """
 
     control_rate_hz: float = 100.0
-    io_delay_cycles: int = 1
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.control_rate_hz) and self.control_rate_hz > 0):
             raise InvalidInputError("control_rate_hz", "must be finite and > 0")
-        if self.io_delay_cycles < 0:
-            raise InvalidInputError("io_delay_cycles", "must be >= 0")
 
 
 @dataclass(frozen=True)
@@ -128,7 +128,8 @@ class ClosedLoop:
         self.substeps = int(round(ratio))
         self.period_s = self.substeps * twin.dt_s
         self.time_s = 0.0
-        self._pending: list[np.ndarray] = []
+        #: The twin's regulator commands; made at the first run from what they hold then.
+        self.outputs: OutputLatch | None = None
 
     def run(self, duration_s: float, reference: Reference,
             events: Sequence[Event] = (), disturbance: Disturbance | None = None,
@@ -150,10 +151,10 @@ class ClosedLoop:
         rows = _Rows(periods)
         pending_events = sorted(events, key=lambda e: e[0])
         twin, ctrl, sub, dt = self.twin, self.controller, self.substeps, self.twin.dt_s
-        # Before the first command is computed, the regulators hold what they have.
-        if not self._pending:
-            self._pending = [twin.dynamics.setpoint_bar[0].copy()
-                             for _ in range(self.config.io_delay_cycles)]
+        # Before the first command arrives, the regulators hold what they have.
+        if self.outputs is None:
+            self.outputs = OutputLatch(twin.dynamics.setpoint_bar[0], self.period_s)
+        outputs = self.outputs
         torque = np.zeros(2)
         report_every = max(1, int(round(1.0 / self.period_s)))
         for k in range(periods):
@@ -163,9 +164,9 @@ class ClosedLoop:
             ref = np.asarray(reference(t), dtype=float)
             measured = twin.measure_tilts_deg()
             out = ctrl.update(ref, measured, self.period_s)
-            self._pending.append(out.pressures_bar)
-            command_due = self._pending.pop(0)
-            twin.set_pressures(command_due)
+            now_s = twin.time_s
+            outputs.write(now_s, out.pressures_bar)
+            twin.set_pressures(outputs.update(now_s))   # the previous cycle's command
             rows.put(k, t, ref, measured, twin.tilts_deg, out, twin.pressures_bar, torque)
             if disturbance is None:
                 twin.step(sub)

@@ -5,9 +5,14 @@ whole chain, so every module is coupled to the others through Pinocchio (the bas
 the gravity of the downstream chain). Each :class:`SimModuleAdapter` reads its module's tilts
 through that module's :class:`~pneutrunk.modules.physics.sensors.TiltSensor` and its regulator
 readbacks with the monitor noise, and writes its row of the chain's setpoints. The physics runs at
-its own
-step (1 kHz by default) when :meth:`SimulatedChain.advance` is called, whatever the control
-rate is.
+its own step (1 kHz by default) when :meth:`SimulatedChain.advance` is called, whatever the
+control rate is.
+
+I/O timing (:mod:`~pneutrunk.modules.hardware.output_latch`, the model every run loop shares): a
+setpoint written in control cycle ``k`` reaches the twin's regulators at the start of cycle
+``k + 1``, as the PLC's 10 ms task writes its outputs at the end of the cycle in which it read
+the inputs. The exhaust of a faulted module (:meth:`SimModuleAdapter.on_error`) is the
+hardware's own reaction and acts at once.
 
 Faults can be injected per module (:class:`SimFaultInjection`) to test the safety layer
 against the twin: a stuck or biased sensor, a lost link, a supply that cannot reach the
@@ -21,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pneutrunk.modules.hardware.adapter import CommunicationError, ModuleAdapter, ModuleReading
+from pneutrunk.modules.hardware.output_latch import OutputLatch
 from pneutrunk.modules.physics.dynamics import ChainDynamics
 from pneutrunk.modules.physics.multibody import ChainModel
 from pneutrunk.modules.physics.sensors import TiltSensor
@@ -53,18 +59,23 @@ class SimulatedChain:
         seed: Seed of the sensor and readback noise (``None``: fresh entropy).
         initial_tilts_rad: Start tilts ``(N, 2)`` [rad] (zero by default).
         initial_pressures_bar: Start pressures ``(N, 3)`` [bar] (zero by default).
+        control_period_s: Period of the task that writes the setpoints [s]; a write reaches
+            the regulators at the start of the next period.
+
+    Attributes:
+        outputs: The setpoints written and applied (:class:`OutputLatch`, ``(N, 3)`` [bar]).
     """
 
     def __init__(self, chain: ChainModel, physics_dt_s: float = 1e-3, seed: int | None = 0,
                  initial_tilts_rad: np.ndarray | None = None,
-                 initial_pressures_bar: np.ndarray | None = None) -> None:
+                 initial_pressures_bar: np.ndarray | None = None,
+                 control_period_s: float = 0.01) -> None:
         self.chain = chain
         self.dynamics = ChainDynamics(chain, dt_s=physics_dt_s)
         self.rng = np.random.default_rng(seed)
         self.sensors = tuple(TiltSensor(p.sensor, self.rng) for p in chain.profiles)
         n = chain.module_count
         self.injections = [SimFaultInjection() for _ in range(n)]
-        self._setpoints_bar = np.zeros((n, 3))
         self._frozen_rad: list[np.ndarray | None] = [None] * n
         self._pending_s = 0.0
         # Per-module constants of the read path (it runs every control cycle of every module).
@@ -72,8 +83,9 @@ class SimulatedChain:
         self._noise_bar = [p.regulator.readback_noise_bar for p in chain.profiles]
         self._bias: list[tuple[SimFaultInjection, np.ndarray] | None] = [None] * n
         self.dynamics.reset(initial_tilts_rad, initial_pressures_bar)
-        if initial_pressures_bar is not None:
-            self._setpoints_bar[:] = np.asarray(initial_pressures_bar, dtype=float)
+        self.outputs = OutputLatch(np.zeros((n, 3)) if initial_pressures_bar is None
+                                   else np.asarray(initial_pressures_bar, dtype=float),
+                                   control_period_s)
 
     @property
     def module_count(self) -> int:
@@ -99,13 +111,29 @@ class SimulatedChain:
         """Run the physics for ``duration_s`` in whole physics steps; returns the steps run.
 
         Fractions of a step carry over to the next call, so any control rate keeps time.
+        Setpoints written since the last cycle boundary reach the regulators at the physics
+        step of the next boundary, wherever that falls in this advance.
         """
         self._pending_s += float(duration_s)
-        steps = int(np.floor(self._pending_s / self.dynamics.dt_s + 1e-9))
+        dt = self.dynamics.dt_s
+        steps = int(np.floor(self._pending_s / dt + 1e-9))
         if steps <= 0:
             return 0
-        self._pending_s -= steps * self.dynamics.dt_s
-        setpoints = self._setpoints_bar
+        self._pending_s -= steps * dt
+        remaining = steps
+        while remaining > 0:
+            self._apply_setpoints()
+            until_due = self.outputs.steps_until_due(self.dynamics.time_s, dt)
+            chunk = remaining if until_due is None or until_due <= 0 else min(remaining,
+                                                                               until_due)
+            self.dynamics.step(chunk)
+            remaining -= chunk
+        self._apply_setpoints()   # a boundary at the end of this advance is applied now
+        return steps
+
+    def _apply_setpoints(self) -> None:
+        """Hand the twin the setpoints due now, capped by any injected supply limit."""
+        setpoints = self.outputs.update(self.dynamics.time_s)
         limits = [inj.supply_limit_bar for inj in self.injections]
         if any(lim is not None for lim in limits):
             setpoints = setpoints.copy()
@@ -113,8 +141,6 @@ class SimulatedChain:
                 if lim is not None:
                     setpoints[k] = np.minimum(setpoints[k], lim)
         self.dynamics.set_setpoints(setpoints)
-        self.dynamics.step(steps)
-        return steps
 
     # -- used by the per-module adapters ------------------------------------------------------
     def _read(self, k: int) -> ModuleReading:
@@ -141,7 +167,7 @@ class SimulatedChain:
     def _write(self, k: int, pressures_bar: np.ndarray) -> None:
         if self.injections[k].link_lost:
             raise CommunicationError(f"m{k + 1}", "simulated link lost")
-        self._setpoints_bar[k] = pressures_bar
+        self.outputs.write(self.dynamics.time_s, pressures_bar, row=k)
 
 
 class SimModuleAdapter(ModuleAdapter):
@@ -170,8 +196,8 @@ class SimModuleAdapter(ModuleAdapter):
         return self.sim.chain.profiles[self.index].regulator.working_max_bar
 
     def on_error(self, reason: str) -> None:
-        """A faulted twin module exhausts its bellows (what the hardware exhaust does)."""
-        self.sim._setpoints_bar[self.index] = 0.0
+        """A faulted twin module exhausts its bellows at once (the hardware's own exhaust)."""
+        self.sim.outputs.force(np.zeros(3), row=self.index)
 
     def on_read(self) -> ModuleReading:
         """Sensor tilts and readback pressures of this module."""

@@ -88,7 +88,7 @@ def test_step_needs_start_and_close_vents() -> None:
     chain.run(1.0)
     assert chain.sim.dynamics.setpoint_bar.sum() > 1.0
     chain.close()
-    np.testing.assert_allclose(chain.sim._setpoints_bar, 0.0)  # vented: the safe state
+    np.testing.assert_allclose(chain.sim.outputs.written_bar, 0.0)  # vented: the safe state
     with pytest.raises(ChainRuntimeError):
         chain.step()
 

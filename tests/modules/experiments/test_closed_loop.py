@@ -39,11 +39,10 @@ def test_commands_reach_the_regulators_one_period_late(loop):
     np.testing.assert_allclose(loop.twin.dynamics.setpoint_bar[0], record.command_bar[-2])
 
 
-def test_without_io_delay_the_last_command_is_applied(model):
-    loop = ClosedLoop(ModuleTwin(PNEUTRUNK), FFvIController(model, PNEUTRUNK, 9.0),
-                      LoopConfig(io_delay_cycles=0))
-    record = loop.run(0.3, lambda t: (3.0, -2.0))
-    np.testing.assert_allclose(loop.twin.dynamics.setpoint_bar[0], record.command_bar[-1])
+def test_the_delay_carries_over_between_runs(loop):
+    first = loop.run(0.2, lambda t: (3.0, -2.0))
+    loop.run(0.01, lambda t: (3.0, -2.0))  # one cycle: it applies the first run's last command
+    np.testing.assert_allclose(loop.twin.dynamics.setpoint_bar[0], first.command_bar[-1])
 
 
 def test_measurements_are_noisy_true_tilts_are_not(loop):

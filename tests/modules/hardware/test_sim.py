@@ -71,6 +71,19 @@ def test_readings_come_through_the_sensor(sim: SimulatedChain) -> None:
     assert r.time_s == pytest.approx(3.0)
 
 
+def test_a_write_reaches_the_regulators_at_the_next_cycle(sim: SimulatedChain) -> None:
+    adapters = _activate(sim)
+    adapters[0].write(np.array([2.0, 2.0, 2.0]))     # written in the cycle that starts at 0
+    sim.advance(0.009)
+    np.testing.assert_allclose(sim.dynamics.setpoint_bar[0], 0.0)
+    sim.advance(0.001)                                # the boundary at 10 ms: applied
+    np.testing.assert_allclose(sim.dynamics.setpoint_bar[0], 2.0)
+    adapters[0].write(np.array([3.0, 3.0, 3.0]))     # at 10 ms: due at 20 ms, inside the advance
+    sim.advance(0.05)
+    np.testing.assert_allclose(sim.dynamics.setpoint_bar[0], 3.0)
+    np.testing.assert_allclose(sim.outputs.written_bar[0], 3.0)
+
+
 def test_advance_keeps_time_with_fractional_periods(sim: SimulatedChain) -> None:
     steps = sum(sim.advance(1.0 / 300.0) for _ in range(300))
     assert steps == 1000
