@@ -1,0 +1,172 @@
+"""Benchmark: cold start of a fresh install, ``cascade demo --no-viz`` cold and warm.
+
+What a new user meets: a fresh copy of the repository, a fresh venv, ``pip install -e .``,
+an empty XDG cache (the twin model cache) and an empty Numba cache. Then
+``cascade demo --no-viz`` runs twice in the same venv: ``cold`` (everything compiled and
+cached on first use) and ``warm`` (caches filled by the cold run). Every line the command
+prints (stdout and stderr merged, progress-bar redraws included) is timestamped from the
+process start.
+
+Run: ``python benchmarks/bench_cold_start.py [ROOT] [--source head|worktree] [--warm 1]
+[--json] [--lines] [--keep]``. ``ROOT`` is the repository root (default: this file's
+parent's parent). ``--source head`` clones the committed ``HEAD``; ``--source worktree``
+copies the tracked and untracked-but-not-ignored files as they are on disk (to measure
+uncommitted work). Prints, per run, the time to the first goal reached (the progress bar
+leaving 0/N), the time of the first-run compile notice if one was printed, and the total
+[s]. Wall-clock figures on a shared machine are noisy: repeat and compare medians.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+# tqdm draws "goals:  17%|...| 1/6 [...]": the first goal is done when the count leaves 0.
+GOAL_COUNT = re.compile(r"goals:.*?\|\s*(\d+)/(\d+)")
+COMPILE_NOTICE = re.compile(r"compiling", re.IGNORECASE)
+
+
+def copy_source(root: Path, dest: Path, source: str) -> None:
+    """Put a copy of the repository at ``dest``: a clone of HEAD or the work tree's files."""
+    if source == "head":
+        subprocess.run(["git", "clone", "-q", str(root), str(dest)], check=True)
+        return
+    listed = subprocess.run(
+        ["git", "-C", str(root), "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
+        check=True, capture_output=True).stdout.split(b"\0")
+    for raw in listed:
+        if not raw:
+            continue
+        rel = Path(os.fsdecode(raw))
+        src = root / rel
+        if not src.is_file():  # deleted but still in the index
+            continue
+        (dest / rel).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(src, dest / rel)
+
+
+def install(repo: Path, venv: Path) -> float:
+    """Create ``venv``, ``pip install -e repo`` into it; returns the time taken [s]."""
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+    log = venv.parent / "install.log"
+    with log.open("w") as out:
+        done = subprocess.run([str(venv / "bin" / "python"), "-m", "pip", "install", "-q",
+                               "-e", str(repo)], stdout=out, stderr=subprocess.STDOUT)
+    if done.returncode != 0:
+        sys.exit("pip install failed:\n" + "".join(log.read_text().splitlines(True)[-5:]))
+    return time.perf_counter() - t0
+
+
+def timed_run(command: list[str], env: dict[str, str], cwd: Path) -> dict:
+    """Run ``command``, timestamp each output line; returns the figures and the lines."""
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            env=env, cwd=cwd, bufsize=0)
+    lines: list[tuple[float, str]] = []
+    first_goal_s = None
+    notice_s = None
+    buf = bytearray()
+    while True:
+        ch = proc.stdout.read(1)
+        if not ch:
+            break
+        if ch in b"\r\n":
+            text = buf.decode(errors="replace").strip()
+            buf.clear()
+            if not text:
+                continue
+            now = time.perf_counter() - t0
+            lines.append((now, text))
+            match = GOAL_COUNT.search(text)
+            if first_goal_s is None and match and int(match.group(1)) >= 1:
+                first_goal_s = now
+            if notice_s is None and COMPILE_NOTICE.search(text):
+                notice_s = now
+        else:
+            buf += ch
+    proc.wait()
+    return {"exit": proc.returncode, "first_goal_s": first_goal_s, "notice_s": notice_s,
+            "total_s": time.perf_counter() - t0, "lines": lines}
+
+
+def count_cache_files(*dirs: Path) -> int:
+    """Numba cache index files (``*.nbi``) under ``dirs``."""
+    return sum(1 for d in dirs if d.exists() for _ in d.rglob("*.nbi"))
+
+
+def bench(root: Path, source: str, warm_runs: int, keep: bool) -> dict:
+    """Fresh copy + venv + install in a temporary directory, then cold and warm demo runs."""
+    tmp = Path(tempfile.mkdtemp(prefix="pneutrunk-cold-"))
+    try:
+        repo, venv = tmp / "repo", tmp / "venv"
+        copy_source(root, repo, source)
+        install_s = install(repo, venv)
+        env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_")}
+        env.update(XDG_CACHE_HOME=str(tmp / "xdg"), NUMBA_CACHE_DIR=str(tmp / "numba"),
+                   PATH=f"{venv / 'bin'}{os.pathsep}{env.get('PATH', '')}",
+                   VIRTUAL_ENV=str(venv))
+        for inherited in ("PYTHONPATH", "PYTHONDONTWRITEBYTECODE", "PYTHONHOME"):
+            env.pop(inherited, None)
+        before = count_cache_files(tmp / "numba", repo)
+        if before:
+            sys.exit(f"the Numba cache is not empty before the cold run ({before} index files)")
+        runs = []
+        for label in ["cold"] + ["warm"] * warm_runs:
+            run = timed_run([str(venv / "bin" / "cascade"), "demo", "--no-viz"], env, tmp)
+            run["label"] = label
+            run["cache_index_files"] = count_cache_files(tmp / "numba", repo)
+            runs.append(run)
+        return {"source": source, "install_s": round(install_s, 2), "runs": runs,
+                "tmp": str(tmp) if keep else None}
+    finally:
+        if not keep:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _fmt(value: float | None) -> str:
+    return "-" if value is None else f"{value:.2f}"
+
+
+def main() -> None:
+    """Command-line entry."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("root", nargs="?", type=Path,
+                        default=Path(__file__).resolve().parent.parent)
+    parser.add_argument("--source", choices=("head", "worktree"), default="head")
+    parser.add_argument("--warm", type=int, default=1, help="number of warm runs")
+    parser.add_argument("--json", action="store_true")
+    parser.add_argument("--lines", action="store_true", help="print every timestamped line")
+    parser.add_argument("--keep", action="store_true", help="keep the temporary directory")
+    args = parser.parse_args()
+    result = bench(args.root.resolve(), args.source, args.warm, args.keep)
+    if args.json:
+        for run in result["runs"]:
+            run["lines"] = [[round(t, 3), text] for t, text in run["lines"]]
+            for key in ("first_goal_s", "notice_s", "total_s"):
+                if run[key] is not None:
+                    run[key] = round(run[key], 3)
+        print(json.dumps(result, indent=2))
+        return
+    print(f"source {result['source']}, install {result['install_s']:.1f} s"
+          + (f", kept in {result['tmp']}" if result["tmp"] else ""))
+    print("run   exit  first goal [s]  compile notice [s]  total [s]  cache index files")
+    for run in result["runs"]:
+        print(f"{run['label']:4s}  {run['exit']:4d}  {_fmt(run['first_goal_s']):>14s}  "
+              f"{_fmt(run['notice_s']):>18s}  {run['total_s']:9.2f}  "
+              f"{run['cache_index_files']:17d}")
+        if args.lines:
+            for t, text in run["lines"]:
+                print(f"    [{t:6.2f}s] {text[:150]}")
+
+
+if __name__ == "__main__":
+    main()
