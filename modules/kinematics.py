@@ -2,18 +2,40 @@
 
 ``l_i = | a_i - H_t b_i |`` with ``H_t = Tz(h1) Ry(alpha_y) Rx(alpha_x) Tz(h2)``. This is the
 per-bellows length map, not the chain's forward kinematics (that is Pinocchio's job): it is
-written by hand because no library knows the bellows attachment geometry, and it is
-vectorised over any leading batch shape so the twin can evaluate all modules at once.
+written by hand because no library knows the bellows attachment geometry.
+
+:func:`bellows_length_and_jacobian` is the only copy of the equation. It is compiled (Numba)
+because the twin's force kernel, the FFvI control step and the resolver's load rule call it
+in their hot loops; :class:`ModuleGeometry` evaluates it over any batch of tilts through one
+compiled loop (:func:`bellows_kinematics_batch`).
+
+Geometry layout: one record per module of :data:`GEOMETRY_DTYPE` (named fields, so kernels
+read ``module.joint_height_m`` and not a column number). A structured array passes into a
+compiled kernel as one argument at the cost of one plain array; a ``NamedTuple`` of arrays
+costs about 1 us per array and call in Numba's dispatcher, too much for a 1 kHz twin step.
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from pneutrunk.modules.errors import InvalidInputError
 from pneutrunk.modules.profile.parameters import ModuleProfile
+
+#: One module's attachment geometry: top-plate points ``b_i`` in the top frame and
+#: base-plate points ``a_i`` in the base frame, one row per bellows [m]; joint height
+#: ``h1`` and top offset ``h2`` [m].
+GEOMETRY_DTYPE = np.dtype([
+    ("top_points_m", np.float64, (3, 3)),
+    ("base_points_m", np.float64, (3, 3)),
+    ("joint_height_m", np.float64),
+    ("top_offset_m", np.float64),
+], align=True)
 
 
 @dataclass(frozen=True)
@@ -29,6 +51,126 @@ class BellowsKinematics:
     jacobian_m_per_rad: np.ndarray
 
 
+def attachment_points(profile: ModuleProfile) -> tuple[np.ndarray, np.ndarray]:
+    """Top-plate and base-plate attachment points ``(3, 3)`` each [m] of a profile."""
+    angles = np.radians(np.asarray(profile.bellows_angles_deg, dtype=float))
+    top = np.c_[profile.top_radius_m * np.cos(angles), profile.top_radius_m * np.sin(angles),
+                np.zeros(3)]
+    base = np.c_[profile.base_radius_m * np.cos(angles), profile.base_radius_m * np.sin(angles),
+                 np.zeros(3)]
+    return top, base
+
+
+def geometry_records(profiles: Sequence[ModuleProfile]) -> np.ndarray:
+    """The :data:`GEOMETRY_DTYPE` records ``(N,)`` of a sequence of module profiles."""
+    out = np.zeros(len(profiles), dtype=GEOMETRY_DTYPE)
+    for m, profile in enumerate(profiles):
+        out[m]["top_points_m"], out[m]["base_points_m"] = attachment_points(profile)
+        out[m]["joint_height_m"] = profile.joint_height_m
+        out[m]["top_offset_m"] = profile.top_offset_m
+    return out
+
+
+@njit(cache=True)
+def top_point_in_base(module, i, sx, cx, sy, cy):  # pragma: no cover - compiled
+    """``H_t b_i`` of bellows ``i`` in the base frame [m], and the Rx-rotated ``(y, z)``.
+
+    Args:
+        module: One :data:`GEOMETRY_DTYPE` record.
+        i: Bellows index (0, 1, 2).
+        sx: ``sin(alpha_x)``.
+        cx: ``cos(alpha_x)``.
+        sy: ``sin(alpha_y)``.
+        cy: ``cos(alpha_y)``.
+
+    Returns:
+        ``(px, py, pz, rx_y, rx_z)``: the point and ``Rx (bx, by, h2)``'s y and z [m].
+    """
+    bx = module.top_points_m[i, 0]
+    by = module.top_points_m[i, 1]
+    h2 = module.top_offset_m
+    rx_y = cx * by - sx * h2
+    rx_z = sx * by + cx * h2
+    return (cy * bx + sy * rx_z, rx_y, module.joint_height_m - sy * bx + cy * rx_z, rx_y,
+            rx_z)
+
+
+@njit(cache=True)
+def bellows_length_and_jacobian(module, i, sx, cx, sy, cy):  # pragma: no cover - compiled
+    """Eq. 1 for bellows ``i``: length ``l_i`` [m] and ``dl_i/d(alpha_x, alpha_y)`` [m/rad].
+
+    Args:
+        module: One :data:`GEOMETRY_DTYPE` record.
+        i: Bellows index (0, 1, 2).
+        sx: ``sin(alpha_x)``.
+        cx: ``cos(alpha_x)``.
+        sy: ``sin(alpha_y)``.
+        cy: ``cos(alpha_y)``.
+
+    Returns:
+        ``(length, dl/dalpha_x, dl/dalpha_y)``.
+    """
+    px, py, pz, rx_y, rx_z = top_point_in_base(module, i, sx, cx, sy, cy)
+    bx = module.top_points_m[i, 0]
+    dx = px - module.base_points_m[i, 0]
+    dy = py - module.base_points_m[i, 1]
+    dz = pz - module.base_points_m[i, 2]
+    length = math.sqrt(dx * dx + dy * dy + dz * dz)
+    # d(rx_y)/dax = -rx_z, d(rx_z)/dax = rx_y; d/day rotates (bx, rx_z) in the x-z plane.
+    jx = (dx * sy * rx_y - dy * rx_z + dz * cy * rx_y) / length
+    jy = (dx * (-sy * bx + cy * rx_z) + dz * (-cy * bx - sy * rx_z)) / length
+    return length, jx, jy
+
+
+@njit(cache=True)
+def bellows_kinematics_batch(geometry, module_index, tilts, points_out, lengths_out,
+                             jacobian_out):  # pragma: no cover - compiled
+    """Eq. 1 over a batch of tilts, each of one module of ``geometry``.
+
+    Args:
+        geometry: ``(N,)`` :data:`GEOMETRY_DTYPE` records.
+        module_index: ``(K,)`` int64, the module each tilt belongs to.
+        tilts: ``(K, 2)`` tilts ``(alpha_x, alpha_y)`` [rad].
+        points_out: ``(K, 3, 3)`` top attachment points in the base frame [m], written.
+        lengths_out: ``(K, 3)`` bellows lengths [m], written.
+        jacobian_out: ``(K, 3, 2)`` ``dl/dalpha`` [m/rad], written.
+    """
+    for k in range(tilts.shape[0]):
+        module = geometry[module_index[k]]
+        sx = math.sin(tilts[k, 0])
+        cx = math.cos(tilts[k, 0])
+        sy = math.sin(tilts[k, 1])
+        cy = math.cos(tilts[k, 1])
+        for i in range(3):
+            px, py, pz, _, _ = top_point_in_base(module, i, sx, cx, sy, cy)
+            points_out[k, i, 0] = px
+            points_out[k, i, 1] = py
+            points_out[k, i, 2] = pz
+            length, jx, jy = bellows_length_and_jacobian(module, i, sx, cx, sy, cy)
+            lengths_out[k, i] = length
+            jacobian_out[k, i, 0] = jx
+            jacobian_out[k, i, 1] = jy
+
+
+def chain_kinematics(geometry: np.ndarray, tilts_rad: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Eq. 1 for every module of a chain at its own tilt.
+
+    Args:
+        geometry: ``(N,)`` :data:`GEOMETRY_DTYPE` records.
+        tilts_rad: ``(N, 2)`` tilts [rad], one per module.
+
+    Returns:
+        ``(points (N, 3, 3), lengths (N, 3), jacobian (N, 3, 2))`` in [m] and [m/rad].
+    """
+    tilts = np.ascontiguousarray(tilts_rad, dtype=float).reshape(-1, 2)
+    n = tilts.shape[0]
+    points, lengths, jac = np.empty((n, 3, 3)), np.empty((n, 3)), np.empty((n, 3, 2))
+    bellows_kinematics_batch(geometry, np.arange(n, dtype=np.int64), tilts, points, lengths,
+                             jac)
+    return points, lengths, jac
+
+
 class ModuleGeometry:
     """Attachment geometry of one module profile.
 
@@ -38,39 +180,37 @@ class ModuleGeometry:
 
     def __init__(self, profile: ModuleProfile) -> None:
         self.profile = profile
-        angles = np.radians(np.asarray(profile.bellows_angles_deg, dtype=float))
-        self.base_points_m = np.c_[
-            profile.base_radius_m * np.cos(angles),
-            profile.base_radius_m * np.sin(angles),
-            np.zeros(3),
-        ]
-        self.top_points_m = np.c_[
-            profile.top_radius_m * np.cos(angles),
-            profile.top_radius_m * np.sin(angles),
-            np.zeros(3),
-        ]
+        #: The module's :data:`GEOMETRY_DTYPE` record array ``(1,)`` (what kernels read).
+        self.records = geometry_records([profile])
+        self.top_points_m = self.records[0]["top_points_m"].copy()
+        self.base_points_m = self.records[0]["base_points_m"].copy()
         self.joint_height_m = profile.joint_height_m
         self.top_offset_m = profile.top_offset_m
         self.nominal_lengths_m = self.bellows_lengths(0.0, 0.0)
 
+    def _evaluate(self, alpha_x_rad: np.ndarray | float, alpha_y_rad: np.ndarray | float
+                  ) -> tuple[tuple[int, ...], np.ndarray, np.ndarray, np.ndarray]:
+        ax, ay = np.broadcast_arrays(np.asarray(alpha_x_rad, dtype=float),
+                                     np.asarray(alpha_y_rad, dtype=float))
+        shape = ax.shape
+        tilts = np.stack([ax.reshape(-1), ay.reshape(-1)], axis=-1)
+        k = tilts.shape[0]
+        points, lengths, jac = np.empty((k, 3, 3)), np.empty((k, 3)), np.empty((k, 3, 2))
+        bellows_kinematics_batch(self.records, np.zeros(k, dtype=np.int64), tilts, points,
+                                 lengths, jac)
+        return shape, points, lengths, jac
+
     def top_points_in_base(self, alpha_x_rad: np.ndarray | float,
                            alpha_y_rad: np.ndarray | float) -> np.ndarray:
         """Top-plate attachment points ``H_t b_i`` in the base frame, shape ``(..., 3, 3)`` [m]."""
-        ax = np.asarray(alpha_x_rad, dtype=float)[..., None]
-        ay = np.asarray(alpha_y_rad, dtype=float)[..., None]
-        sx, cx, sy, cy = np.sin(ax), np.cos(ax), np.sin(ay), np.cos(ay)
-        bx, by, h2 = self.top_points_m[:, 0], self.top_points_m[:, 1], self.top_offset_m
-        # R = Ry(ay) Rx(ax) applied to (bx, by, h2), then Tz(h1).
-        px = cy * bx + sy * sx * by + sy * cx * h2
-        py = cx * by - sx * h2
-        pz = self.joint_height_m - sy * bx + cy * sx * by + cy * cx * h2
-        return np.stack([px, py, pz], axis=-1)
+        shape, points, _, _ = self._evaluate(alpha_x_rad, alpha_y_rad)
+        return points.reshape(shape + (3, 3))
 
     def bellows_lengths(self, alpha_x_rad: np.ndarray | float,
                         alpha_y_rad: np.ndarray | float) -> np.ndarray:
         """Bellows attachment distances at the given tilts, shape ``(..., 3)`` [m]."""
-        d = self.top_points_in_base(alpha_x_rad, alpha_y_rad) - self.base_points_m
-        return np.sqrt(np.einsum("...k,...k->...", d, d))
+        shape, _, lengths, _ = self._evaluate(alpha_x_rad, alpha_y_rad)
+        return lengths.reshape(shape + (3,))
 
     def kinematics(self, alpha_x_rad: np.ndarray | float,
                    alpha_y_rad: np.ndarray | float) -> BellowsKinematics:
@@ -91,49 +231,6 @@ class ModuleGeometry:
         ay = np.asarray(alpha_y_rad, dtype=float)
         if not (np.all(np.isfinite(ax)) and np.all(np.isfinite(ay))):
             raise InvalidInputError("alpha_rad", "tilts must be finite")
-        lengths, jac = bellows_kinematics_arrays(
-            ax, ay, self.top_points_m, self.base_points_m, self.joint_height_m, self.top_offset_m
-        )
-        return BellowsKinematics(lengths_m=lengths, jacobian_m_per_rad=jac)
-
-
-def bellows_kinematics_arrays(ax: np.ndarray, ay: np.ndarray, top_points_m: np.ndarray,
-                              base_points_m: np.ndarray, h1_m: np.ndarray | float,
-                              h2_m: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
-    """Array kernel of :meth:`ModuleGeometry.kinematics`, batched over modules.
-
-    Args:
-        ax: Tilts about x, shape ``(...)`` [rad].
-        ay: Tilts about y, shape ``(...)`` [rad].
-        top_points_m: Top attachment points, ``(3, 3)`` or ``(..., 3, 3)`` [m].
-        base_points_m: Base attachment points, same shape rules [m].
-        h1_m: Joint heights, scalar or ``(...)`` [m].
-        h2_m: Top offsets, scalar or ``(...)`` [m].
-
-    Returns:
-        ``(lengths (..., 3), jacobian (..., 3, 2))`` in [m] and [m/rad].
-    """
-    ax = ax[..., None]
-    ay = ay[..., None]
-    h1 = np.asarray(h1_m, dtype=float)[..., None] if np.ndim(h1_m) else h1_m
-    h2 = np.asarray(h2_m, dtype=float)[..., None] if np.ndim(h2_m) else h2_m
-    sx, cx, sy, cy = np.sin(ax), np.cos(ax), np.sin(ay), np.cos(ay)
-    bx, by = top_points_m[..., 0], top_points_m[..., 1]
-    # Rotated top-plate vector v = Ry Rx (bx, by, h2).
-    rx_y = cx * by - sx * h2            # Rx applied: y component
-    rx_z = sx * by + cx * h2            # Rx applied: z component
-    dx = cy * bx + sy * rx_z - base_points_m[..., 0]
-    dy = rx_y - base_points_m[..., 1]
-    dz = h1 - sy * bx + cy * rx_z - base_points_m[..., 2]
-    lengths = np.sqrt(dx * dx + dy * dy + dz * dz)
-    inv = 1.0 / lengths
-    # d(rx_y)/dax = -rx_z, d(rx_z)/dax = rx_y.
-    ddx_dax = sy * rx_y
-    ddy_dax = -rx_z
-    ddz_dax = cy * rx_y
-    ddx_day = -sy * bx + cy * rx_z
-    ddz_day = -cy * bx - sy * rx_z
-    jac = np.empty(lengths.shape + (2,))
-    jac[..., 0] = (dx * ddx_dax + dy * ddy_dax + dz * ddz_dax) * inv
-    jac[..., 1] = (dx * ddx_day + dz * ddz_day) * inv
-    return lengths, jac
+        shape, _, lengths, jac = self._evaluate(ax, ay)
+        return BellowsKinematics(lengths_m=lengths.reshape(shape + (3,)),
+                                 jacobian_m_per_rad=jac.reshape(shape + (3, 2)))

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from pneutrunk.modules.calibration.feedforward import FeedForwardModel
+from pneutrunk.modules.calibration.feedforward import FeedForwardModel, feedforward_records
 
 
 @dataclass(frozen=True)
@@ -48,6 +48,9 @@ class StackedFeedForward:
         self.coefficients = np.ascontiguousarray(np.stack([m.coefficients for m in models]))
         self.centre_bar = np.array([m.p_agr_centre_bar for m in models])
         self.half_span_bar = np.array([m.p_agr_half_span_bar for m in models])
+        #: The models as :data:`~pneutrunk.modules.calibration.feedforward.FEEDFORWARD_DTYPE`
+        #: records ``(N,)``.
+        self.records = feedforward_records(models)
         n = self.module_count
         self._p = np.empty((n, 3))
         self._dt = np.empty((n, 3, 2))

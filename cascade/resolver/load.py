@@ -24,13 +24,28 @@ import pinocchio as pin
 from numba import njit
 
 from pneutrunk.cascade.model import BuiltChain
-from pneutrunk.cascade.resolver.feedforward import (
-    StackedFeedForward,
-    nan_max,
-    nan_min,
-    surface_table,
+from pneutrunk.cascade.resolver.feedforward import StackedFeedForward, nan_max, nan_min
+from pneutrunk.modules.calibration.feedforward import (
+    surface_coefficients_batch,
+    surface_pressure,
 )
-from pneutrunk.modules.physics.forces import COL, bellows_row, pack_parameters
+from pneutrunk.modules.kinematics import bellows_length_and_jacobian, geometry_records
+from pneutrunk.modules.physics.bellows import axial_stiffness, bellows_records
+
+_DEG = 180.0 / math.pi
+
+
+def load_level_dtype(grid_size: int) -> np.dtype:
+    """Record type of the load rule's per-module data, for a grid of ``grid_size`` levels.
+
+    Fields: the ``P_agr`` grid [bar], eq. 10's surface coefficients at each level, and the
+    bending stiffness in parallel with the bellows [N m/rad].
+    """
+    return np.dtype([
+        ("p_agr_bar", np.float64, (grid_size,)),
+        ("surface", np.float64, (grid_size, 3, 6)),
+        ("bending_stiffness_nm_per_rad", np.float64),
+    ], align=True)
 
 
 class LoadRule:
@@ -49,14 +64,22 @@ class LoadRule:
         self._data = self._model.createData()
         self._index = np.ascontiguousarray(chain.model.tilt_q_index, dtype=np.int64)
         self.max_sag_rad = float(max_sag_rad)
-        self._prm, self._top, self._base = pack_parameters(chain.profiles)
+        n = len(chain.profiles)
+        self._geometry = geometry_records(chain.profiles)
+        self._bellows = bellows_records([p.bellows for p in chain.profiles])
         lo, hi = chain.p_agr_range_bar[:, 0], chain.p_agr_range_bar[:, 1]
         self.grid_bar = np.ascontiguousarray(
             lo[:, None] + (hi - lo)[:, None] * np.linspace(0.0, 1.0, grid_size)[None, :])
+        self._levels = np.zeros(n, dtype=load_level_dtype(grid_size))
+        self._levels["p_agr_bar"] = self.grid_bar
+        self._levels["bending_stiffness_nm_per_rad"] = [
+            p.bending_stiffness_nm_per_rad for p in chain.profiles]
+        table = np.empty((n * grid_size, 3, 6))
+        surface_coefficients_batch(feedforward.records,
+                                   np.repeat(np.arange(n, dtype=np.int64), grid_size),
+                                   self.grid_bar.reshape(-1), False, table)
+        self._levels["surface"] = table.reshape(n, grid_size, 3, 6)
         self._sag = np.empty_like(self.grid_bar)
-        self._table = np.empty(self.grid_bar.shape + (3, 6))
-        surface_table(feedforward.coefficients, feedforward.centre_bar,
-                      feedforward.half_span_bar, self.grid_bar, self._table)
 
     def gravity_torques(self, q: np.ndarray) -> np.ndarray:
         """Gravity torques ``(N, 2)`` on ``(alpha_x, alpha_y)`` at configuration ``q`` [N m]."""
@@ -65,9 +88,11 @@ class LoadRule:
 
     def sag_rad(self, tilts_rad: np.ndarray, q: np.ndarray) -> np.ndarray:
         """Gravity sag ``(N, G)`` of every module at every grid level [rad]."""
-        gravity_sag(self._table, self._prm, self._top, self._base,
-                    np.ascontiguousarray(tilts_rad, dtype=float),
-                    np.ascontiguousarray(self.gravity_torques(q)), self._sag)
+        minimum = np.empty(self.grid_bar.shape[0])
+        # A negative limit is never met: the scan covers every level.
+        gravity_sag_scan(self._geometry, self._bellows, self._levels,
+                         np.ascontiguousarray(tilts_rad, dtype=float),
+                         self.gravity_torques(q), -1.0, self._sag, minimum)
         return self._sag
 
     def minimum_bar(self, tilts_rad: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -77,119 +102,84 @@ class LoadRule:
         """
         out = np.empty(self.grid_bar.shape[0])
         # One compiled call for the sag scan and the level search (this runs at every
-        # resolver iterate).
-        load_minimum(self._table, self._prm, self._top, self._base,
-                     np.ascontiguousarray(tilts_rad, dtype=float),
-                     pin.computeGeneralizedGravity(self._model, self._data, q), self._index,
-                     self.grid_bar, self.max_sag_rad, out)
+        # resolver iterate); it stops at the first level within the limit.
+        gravity_sag_scan(self._geometry, self._bellows, self._levels,
+                         np.ascontiguousarray(tilts_rad, dtype=float),
+                         self.gravity_torques(q), self.max_sag_rad, self._sag, out)
         return out
-
-
-_DEG = 180.0 / math.pi
-_ATM_PA = 101_325.0
-_AREA, _SLOPE, _VOL = COL["area_m2"], COL["area_slope"], COL["tube_volume_m3"]
-_POLY_N, _MAT_K, _BEND_K = COL["polytropic_n"], COL["material_k"], COL["bending_k"]
 
 
 # -- compiled kernels --
 
 
 @njit(cache=True)
-def _module_stiffness_terms(prm, top, base, tilts, m, jxs, jys, a_k, b_k):  # pragma: no cover
-    """Length Jacobian rows and ``k(P) = a + b P`` [N/m] of module ``m``'s bellows."""
-    sx = math.sin(tilts[m, 0])
-    cx = math.cos(tilts[m, 0])
-    sy = math.sin(tilts[m, 1])
-    cy = math.cos(tilts[m, 1])
-    area = prm[m, _AREA]
-    for i in range(3):
-        z, jx, jy = bellows_row(prm, top, base, m, i, sx, cx, sy, cy)
-        jxs[i] = jx
-        jys[i] = jy
-        volume = prm[m, _VOL] + area * max(z, 1e-3)
-        air = prm[m, _POLY_N] * area * area / volume
-        # k(P) = a + b P [N/m], P gauge [bar] (eq. 8 with the rubber in parallel).
-        a_k[i] = _ATM_PA * air + prm[m, _MAT_K]
-        b_k[i] = 1e5 * (air + prm[m, _SLOPE])
-
-
-@njit(cache=True)
-def _level_sag(table, prm, m, q, basis, jxs, jys, a_k, b_k, t0, t1):  # pragma: no cover
-    """``|K^-1 tau|`` [rad] of module ``m`` at level ``q`` of the surface table."""
-    kxx = prm[m, _BEND_K]
-    kyy = prm[m, _BEND_K]
-    kxy = 0.0
-    for i in range(3):
-        p = 0.0
-        for j in range(6):
-            p += table[m, q, i, j] * basis[j]
-        k = a_k[i] + b_k[i] * max(p, 0.0)
-        kxx += k * jxs[i] * jxs[i]
-        kyy += k * jys[i] * jys[i]
-        kxy += k * jxs[i] * jys[i]
-    det = kxx * kyy - kxy * kxy
-    dx = (kyy * t0 - kxy * t1) / det
-    dy = (-kxy * t0 + kxx * t1) / det
-    return math.sqrt(dx * dx + dy * dy)
-
-
-@njit(cache=True)
-def gravity_sag(table, prm, top, base, tilts, tau, sag_out):  # pragma: no cover - compiled
-    """Static sag ``|K(P_agr)^-1 tau|`` of every module at each level of a grid.
+def gravity_sag_scan(geometry, bellows, levels, tilts, gravity_torque, max_sag_rad, sag_out,
+                     minimum_out):  # pragma: no cover - compiled
+    """Static sag ``|K(P_agr)^-1 tau|`` of every module, level by level, and the load minimum.
 
     ``K = J^T diag(k_i(P_i)) J + k_bend I`` is the module's tilt stiffness: the bellows'
     axial stiffness (eq. 8, at the feed-forward pressures ``P_i`` of the level and the
-    current heights) mapped through the length Jacobian ``J = dl/dalpha``, plus the
-    bending stiffness of the profile.
+    current heights) mapped through the length Jacobian ``J = dl/dalpha`` (eq. 1), plus the
+    bending stiffness. The scan of a module stops at the first level within
+    ``max_sag_rad``; the minimum interpolates the sag linearly between the last failing and
+    that level (``inf`` when none passes).
 
     Args:
-        table: ``(N, G, 3, 6)`` surface coefficients per level (:func:`surface_table`).
-        prm: ``(N, C)`` packed module parameters.
-        top: ``(N, 3, 3)`` top attachment points [m].
-        base: ``(N, 3, 3)`` base attachment points [m].
+        geometry: ``(N,)`` geometry records (:data:`~pneutrunk.modules.kinematics.GEOMETRY_DTYPE`).
+        bellows: ``(N,)`` bellows records
+            (:data:`~pneutrunk.modules.physics.bellows.BELLOWS_DTYPE`).
+        levels: ``(N,)`` :func:`load_level_dtype` records.
         tilts: ``(N, 2)`` current tilts [rad].
-        tau: ``(N, 2)`` gravity torques on ``(alpha_x, alpha_y)`` [N m].
-        sag_out: ``(N, G)`` sag angles [rad].
+        gravity_torque: ``(N, 2)`` gravity torques on ``(alpha_x, alpha_y)`` [N m].
+        max_sag_rad: Allowed sag [rad] (negative: scan every level).
+        sag_out: ``(N, G)`` sag per level [rad], written up to where the scan stops.
+        minimum_out: ``(N,)`` smallest level within the limit [bar], written.
     """
-    n = tilts.shape[0]
-    g = table.shape[1]
-    jxs = np.empty(3)
-    jys = np.empty(3)
-    a_k = np.empty(3)
-    b_k = np.empty(3)
-    for m in range(n):
-        _module_stiffness_terms(prm, top, base, tilts, m, jxs, jys, a_k, b_k)
+    jx = np.empty(3)
+    jy = np.empty(3)
+    height = np.empty(3)
+    for m in range(tilts.shape[0]):
+        module = geometry[m]
+        bell = bellows[m]
+        level = levels[m]
+        sx = math.sin(tilts[m, 0])
+        cx = math.cos(tilts[m, 0])
+        sy = math.sin(tilts[m, 1])
+        cy = math.cos(tilts[m, 1])
+        for i in range(3):
+            length, jx[i], jy[i] = bellows_length_and_jacobian(module, i, sx, cx, sy, cy)
+            height[i] = length - bell.fitting_length_m
         ax = tilts[m, 0] * _DEG
         ay = tilts[m, 1] * _DEG
-        basis = (1.0, ax, ay, ax * ax, ax * ay, ay * ay)
-        for q in range(g):
-            sag_out[m, q] = _level_sag(table, prm, m, q, basis, jxs, jys, a_k, b_k,
-                                       tau[m, 0], tau[m, 1])
-
-
-@njit(cache=True)
-def minimum_level(sag, grid, max_sag, out):  # pragma: no cover - compiled
-    """Smallest level of each row of ``grid`` whose sag is within ``max_sag``.
-
-    Linear interpolation of the sag between the last failing and the first passing level;
-    ``inf`` when no level passes.
-
-    Args:
-        sag: ``(N, G)`` sag per level [rad].
-        grid: ``(N, G)`` increasing levels [bar].
-        max_sag: Allowed sag [rad].
-        out: ``(N,)`` result [bar].
-    """
-    for m in range(sag.shape[0]):
-        out[m] = math.inf
-        for i in range(sag.shape[1]):
-            if sag[m, i] <= max_sag:
-                if i == 0:
-                    out[m] = grid[m, 0]
+        t0 = gravity_torque[m, 0]
+        t1 = gravity_torque[m, 1]
+        grid = level.p_agr_bar
+        minimum_out[m] = math.inf
+        previous = 0.0
+        for q in range(grid.shape[0]):
+            kxx = level.bending_stiffness_nm_per_rad
+            kyy = level.bending_stiffness_nm_per_rad
+            kxy = 0.0
+            for i in range(3):
+                c = level.surface[q, i]
+                p = surface_pressure(c[0], c[1], c[2], c[3], c[4], c[5], ax, ay)
+                k = axial_stiffness(bell, max(p, 0.0), height[i])
+                kxx += k * jx[i] * jx[i]
+                kyy += k * jy[i] * jy[i]
+                kxy += k * jx[i] * jy[i]
+            det = kxx * kyy - kxy * kxy
+            dx = (kyy * t0 - kxy * t1) / det
+            dy = (-kxy * t0 + kxx * t1) / det
+            sag = math.sqrt(dx * dx + dy * dy)
+            sag_out[m, q] = sag
+            if sag <= max_sag_rad:
+                if q == 0:
+                    minimum_out[m] = grid[0]
                 else:
-                    frac = (sag[m, i - 1] - max_sag) / (sag[m, i - 1] - sag[m, i])
-                    out[m] = grid[m, i - 1] + frac * (grid[m, i] - grid[m, i - 1])
+                    frac = (previous - max_sag_rad) / (previous - sag)
+                    minimum_out[m] = grid[q - 1] + frac * (grid[q] - grid[q - 1])
                 break
+            previous = sag
 
 
 @njit(cache=True)
@@ -214,51 +204,3 @@ def load_floor(minimum, floor, s_hi, stiffness, tol, s_lo_out):  # pragma: no co
         if not stiffness[k] >= v - tol:
             ok = False
     return ok
-
-
-@njit(cache=True)
-def load_minimum(table, prm, top, base, tilts, tau_full, index, grid, max_sag,
-                 out):  # pragma: no cover - compiled
-    """:func:`gravity_sag` followed by :func:`minimum_level`, scanning only what is needed.
-
-    The level search stops at the first level within ``max_sag``, so the sag of each module
-    is evaluated level by level up to there (the same arithmetic as :func:`gravity_sag`;
-    the result equals the two kernels' to the last bit).
-
-    Args:
-        table: ``(N, G, 3, 6)`` surface coefficients per level (:func:`surface_table`).
-        prm: ``(N, C)`` packed module parameters.
-        top: ``(N, 3, 3)`` top attachment points [m].
-        base: ``(N, 3, 3)`` base attachment points [m].
-        tilts: ``(N, 2)`` current tilts [rad].
-        tau_full: ``(nv,)`` generalised gravity of the chain [N m].
-        index: ``(N, 2)`` velocity index of each module's ``(alpha_x, alpha_y)``.
-        grid: ``(N, G)`` increasing levels [bar].
-        max_sag: Allowed sag [rad].
-        out: ``(N,)`` smallest level within ``max_sag`` [bar] (``inf``: none).
-    """
-    n = tilts.shape[0]
-    g = table.shape[1]
-    jxs = np.empty(3)
-    jys = np.empty(3)
-    a_k = np.empty(3)
-    b_k = np.empty(3)
-    for m in range(n):
-        t0 = tau_full[index[m, 0]]
-        t1 = tau_full[index[m, 1]]
-        _module_stiffness_terms(prm, top, base, tilts, m, jxs, jys, a_k, b_k)
-        ax = tilts[m, 0] * _DEG
-        ay = tilts[m, 1] * _DEG
-        basis = (1.0, ax, ay, ax * ax, ax * ay, ay * ay)
-        out[m] = math.inf
-        prev = 0.0
-        for q in range(g):
-            sag = _level_sag(table, prm, m, q, basis, jxs, jys, a_k, b_k, t0, t1)
-            if sag <= max_sag:
-                if q == 0:
-                    out[m] = grid[m, 0]
-                else:
-                    frac = (prev - max_sag) / (prev - sag)
-                    out[m] = grid[m, q - 1] + frac * (grid[m, q] - grid[m, q - 1])
-                break
-            prev = sag

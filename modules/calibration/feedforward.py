@@ -9,6 +9,12 @@ converts to plain powers of ``P_agr`` in bar.
 
 The file format is JSON, versioned (:data:`FORMAT`, :data:`VERSION`), with the validity
 range and the provenance of the calibration.
+
+Eq. 10 is written once, here: :func:`surface_pressure` (the surface), :func:`surface_gradient`
+(its tilt derivatives), :func:`coefficient_at` and :func:`coefficient_slope` (a coefficient's
+polynomial in ``P_agr`` and its derivative). They run in Python on NumPy arrays and inside
+compiled kernels (the FFvI step, the resolver) alike; a model's arrays travel into those as one
+:data:`FEEDFORWARD_DTYPE` record per module.
 """
 
 from __future__ import annotations
@@ -19,6 +25,8 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
+from numba import njit
+from numba.extending import register_jitable
 from numpy.polynomial import polynomial as npoly
 
 from pneutrunk.modules.errors import InvalidInputError, ModuleError
@@ -27,6 +35,105 @@ FORMAT = "pneutrunk-cascade/feedforward"
 VERSION = 1
 SURFACE_TERMS = ("1", "ax", "ay", "ax^2", "ax*ay", "ay^2")
 POLY_ORDER = 7
+#: One module's model: ``coefficients`` ``(3, 6, 8)`` (bellows x surface term x power of the
+#: normalised ``s``) and the normalisation ``s = (P_agr - centre) / half_span`` [bar].
+FEEDFORWARD_DTYPE = np.dtype([
+    ("coefficients", np.float64, (3, len(SURFACE_TERMS), POLY_ORDER + 1)),
+    ("p_agr_centre_bar", np.float64),
+    ("p_agr_half_span_bar", np.float64),
+], align=True)
+
+
+# -- eq. 10, the only copy ----------------------------------------------------------------------
+
+
+@register_jitable
+def surface_pressure(c0, c1, c2, c3, c4, c5, ax, ay):
+    """Eq. 10 ``c0 + c1 ax + c2 ay + c3 ax^2 + c4 ax ay + c5 ay^2`` [bar], tilts in [deg]."""
+    return c0 + c1 * ax + c2 * ay + c3 * ax * ax + c4 * ax * ay + c5 * ay * ay
+
+
+@register_jitable
+def surface_gradient(c1, c2, c3, c4, c5, ax, ay):
+    """``d/d(alpha_x, alpha_y)`` of :func:`surface_pressure` [bar/deg]."""
+    return c1 + 2.0 * c3 * ax + c4 * ay, c2 + c4 * ax + 2.0 * c5 * ay
+
+
+def surface_basis(ax_deg: np.ndarray, ay_deg: np.ndarray) -> np.ndarray:
+    """Design matrix ``(Q, 6)`` of eq. 10, the terms :data:`SURFACE_TERMS` (degrees)."""
+    ax = np.asarray(ax_deg, float)
+    ay = np.asarray(ay_deg, float)
+    return np.stack([np.ones_like(ax), ax, ay, ax * ax, ax * ay, ay * ay], axis=-1)
+
+
+@njit(cache=True)
+def normalised_level(model, p_agr_bar):  # pragma: no cover - compiled
+    """``s = (P_agr - centre) / half_span`` of one :data:`FEEDFORWARD_DTYPE` record."""
+    return (p_agr_bar - model.p_agr_centre_bar) / model.p_agr_half_span_bar
+
+
+@njit(cache=True)
+def coefficient_at(model, b, j, s):  # pragma: no cover - compiled
+    """Surface coefficient ``j`` of bellows ``b`` at normalised level ``s`` (Horner)."""
+    c = model.coefficients
+    acc = 0.0
+    for k in range(c.shape[2] - 1, -1, -1):
+        acc = acc * s + c[b, j, k]
+    return acc
+
+
+@njit(cache=True)
+def coefficient_slope(model, b, j, s):  # pragma: no cover - compiled
+    """``d/dP_agr`` of :func:`coefficient_at` [1/bar]."""
+    c = model.coefficients
+    acc = 0.0
+    for k in range(c.shape[2] - 1, 0, -1):
+        acc = acc * s + k * c[b, j, k]
+    return acc / model.p_agr_half_span_bar
+
+
+@njit(cache=True)
+def model_pressure(model, b, p_agr_bar, ax, ay):  # pragma: no cover - compiled
+    """Eq. 10 pressure of bellows ``b`` [bar] at ``P_agr`` [bar] and tilts [deg]."""
+    s = normalised_level(model, p_agr_bar)
+    return surface_pressure(coefficient_at(model, b, 0, s), coefficient_at(model, b, 1, s),
+                            coefficient_at(model, b, 2, s), coefficient_at(model, b, 3, s),
+                            coefficient_at(model, b, 4, s), coefficient_at(model, b, 5, s),
+                            ax, ay)
+
+
+@njit(cache=True)
+def surface_coefficients_batch(models, module_index, p_agr_bar, slope, out
+                               ):  # pragma: no cover - compiled
+    """The six surface coefficients of every bellows at a batch of levels.
+
+    Args:
+        models: ``(N,)`` :data:`FEEDFORWARD_DTYPE` records.
+        module_index: ``(K,)`` int64, the model each level belongs to.
+        p_agr_bar: ``(K,)`` aggregate pressures [bar].
+        slope: Write ``d c / d P_agr`` [1/bar] instead of the coefficients.
+        out: ``(K, 3, 6)`` written.
+    """
+    for k in range(p_agr_bar.shape[0]):
+        model = models[module_index[k]]
+        s = normalised_level(model, p_agr_bar[k])
+        for b in range(3):
+            for j in range(6):
+                if slope:
+                    out[k, b, j] = coefficient_slope(model, b, j, s)
+                else:
+                    out[k, b, j] = coefficient_at(model, b, j, s)
+
+
+def feedforward_records(models: list[FeedForwardModel] | tuple[FeedForwardModel, ...]
+                        ) -> np.ndarray:
+    """The :data:`FEEDFORWARD_DTYPE` records ``(N,)`` of a sequence of models."""
+    out = np.zeros(len(models), dtype=FEEDFORWARD_DTYPE)
+    for m, model in enumerate(models):
+        out[m]["coefficients"] = model.coefficients
+        out[m]["p_agr_centre_bar"] = model.p_agr_centre_bar
+        out[m]["p_agr_half_span_bar"] = model.p_agr_half_span_bar
+    return out
 
 
 class FeedForwardFileError(ModuleError, ValueError):
@@ -111,14 +218,26 @@ class FeedForwardModel:
         object.__setattr__(self, "coefficients", c)
 
     # -- evaluation ---------------------------------------------------------------------------
-    def _s(self, p_agr_bar: np.ndarray) -> np.ndarray:
-        return (p_agr_bar - self.p_agr_centre_bar) / self.p_agr_half_span_bar
+    @property
+    def records(self) -> np.ndarray:
+        """The model as a :data:`FEEDFORWARD_DTYPE` record array ``(1,)`` (made once)."""
+        cached = self.__dict__.get("_records")
+        if cached is None:
+            cached = feedforward_records([self])
+            object.__setattr__(self, "_records", cached)
+        return cached
+
+    def _coefficients(self, p_agr_bar: np.ndarray | float, slope: bool) -> np.ndarray:
+        p = np.asarray(p_agr_bar, dtype=float)
+        flat = np.ascontiguousarray(p.reshape(-1))
+        out = np.empty((flat.size, 3, len(SURFACE_TERMS)))
+        surface_coefficients_batch(self.records, np.zeros(flat.size, dtype=np.int64), flat,
+                                   slope, out)
+        return out.reshape(p.shape + (3, len(SURFACE_TERMS)))
 
     def surface_coefficients(self, p_agr_bar: np.ndarray | float) -> np.ndarray:
         """The six surface coefficients of every bellows at ``P_agr``, ``(..., 3, 6)``."""
-        s = self._s(np.asarray(p_agr_bar, dtype=float))
-        powers = s[..., None] ** np.arange(POLY_ORDER + 1)
-        return np.einsum("bjk,...k->...bj", self.coefficients, powers)
+        return self._coefficients(p_agr_bar, False)
 
     def pressures_bar(self, alpha_x_deg: np.ndarray | float, alpha_y_deg: np.ndarray | float,
                       p_agr_bar: np.ndarray | float) -> np.ndarray:
@@ -132,8 +251,8 @@ class FeedForwardModel:
         ax, ay, pa = np.broadcast_arrays(np.asarray(alpha_x_deg, float),
                                          np.asarray(alpha_y_deg, float),
                                          np.asarray(p_agr_bar, float))
-        basis = np.stack([np.ones_like(ax), ax, ay, ax * ax, ax * ay, ay * ay], axis=-1)
-        return np.einsum("...bj,...j->...b", self.surface_coefficients(pa), basis)
+        c = np.moveaxis(self.surface_coefficients(pa), -1, 0)
+        return surface_pressure(*c, ax[..., None], ay[..., None])
 
     def jacobian(self, alpha_x_deg: np.ndarray | float, alpha_y_deg: np.ndarray | float,
                  p_agr_bar: np.ndarray | float) -> FeedForwardJacobian:
@@ -141,19 +260,14 @@ class FeedForwardModel:
         ax, ay, pa = np.broadcast_arrays(np.asarray(alpha_x_deg, float),
                                          np.asarray(alpha_y_deg, float),
                                          np.asarray(p_agr_bar, float))
-        c = self.surface_coefficients(pa)
-        one, zero = np.ones_like(ax), np.zeros_like(ax)
-        d_ax = np.stack([zero, one, zero, 2 * ax, ay, zero], axis=-1)
-        d_ay = np.stack([zero, zero, one, zero, ax, 2 * ay], axis=-1)
-        dp_dalpha = np.stack([np.einsum("...bj,...j->...b", c, d_ax),
-                              np.einsum("...bj,...j->...b", c, d_ay)], axis=-1)
-        s = self._s(pa)
-        k = np.arange(1, POLY_ORDER + 1)
-        dpowers = k * s[..., None] ** (k - 1) / self.p_agr_half_span_bar
-        dc = np.einsum("bjk,...k->...bj", self.coefficients[:, :, 1:], dpowers)
-        basis = np.stack([one, ax, ay, ax * ax, ax * ay, ay * ay], axis=-1)
-        dp_dagr = np.einsum("...bj,...j->...b", dc, basis)
-        return FeedForwardJacobian(dp_dalpha, dp_dagr)
+        x, y = ax[..., None], ay[..., None]
+        c = np.moveaxis(self.surface_coefficients(pa), -1, 0)
+        dp_dalpha = np.stack(surface_gradient(*c[1:], x, y), axis=-1)
+        # Eq. 10 is linear in its coefficients: dP/dP_agr is the surface of their slopes.
+        dc = np.moveaxis(self._coefficients(pa, True), -1, 0)
+        dp_dagr = surface_pressure(*dc, x, y)
+        return FeedForwardJacobian(np.broadcast_to(dp_dalpha, ax.shape + (3, 2)).copy(),
+                                   np.broadcast_to(dp_dagr, ax.shape + (3,)).copy())
 
     # -- export -------------------------------------------------------------------------------
     def plc_coefficients(self) -> np.ndarray:

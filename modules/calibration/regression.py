@@ -41,6 +41,7 @@ from pneutrunk.modules.calibration.feedforward import (
     FeedForwardModel,
     Validity,
     fit_coefficient_polynomials,
+    surface_basis,
 )
 from pneutrunk.modules.calibration.pointcloud import PointCloud
 from pneutrunk.modules.errors import InvalidInputError
@@ -182,13 +183,6 @@ class CalibrationResult:
     dropped_levels_bar: tuple[float, ...]
     algorithm1_s: float
     fitting_s: float
-
-
-def surface_basis(ax_deg: np.ndarray, ay_deg: np.ndarray) -> np.ndarray:
-    """Design matrix ``(Q, 6)`` of eq. 10: ``1, ax, ay, ax^2, ax ay, ay^2`` (degrees)."""
-    ax = np.asarray(ax_deg, float)
-    ay = np.asarray(ay_deg, float)
-    return np.stack([np.ones_like(ax), ax, ay, ax * ax, ax * ay, ay * ay], axis=-1)
 
 
 def valid_range(levels_bar: Sequence[float], valid: Sequence[bool]) -> tuple[float, float] | None:

@@ -19,7 +19,14 @@ import numpy as np
 import pinocchio as pin
 
 from pneutrunk.modules.errors import InvalidInputError
-from pneutrunk.modules.physics.forces import bellows_torques, integrate, pack_parameters
+from pneutrunk.modules.kinematics import chain_kinematics
+from pneutrunk.modules.physics.forces import (
+    BELLOWS_STATE_DTYPE,
+    MOTION_DTYPE,
+    bellows_torques,
+    chain_records,
+    integrate,
+)
 from pneutrunk.modules.physics.multibody import ChainModel
 from pneutrunk.modules.physics.regulator import RegulatorBank
 
@@ -44,32 +51,42 @@ class BellowsForceModel:
 
     Args:
         chain: The chain model (its profiles give geometry and bellows parameters).
+
+    Attributes:
+        geometry: ``(N,)`` geometry records (:data:`~pneutrunk.modules.kinematics.GEOMETRY_DTYPE`).
+        bellows: ``(N,)`` bellows records
+            (:data:`~pneutrunk.modules.physics.bellows.BELLOWS_DTYPE`).
+        joints: ``(N,)`` joint records (:data:`~pneutrunk.modules.physics.forces.JOINT_DTYPE`).
     """
 
     def __init__(self, chain: ChainModel) -> None:
-        self.module_count = chain.module_count
-        self.params, self.top_points_m, self.base_points_m = pack_parameters(chain.profiles)
-        self._relaxed = np.ones(self.module_count)
-        self._zero_rates = np.zeros((self.module_count, 2))
-        self.last_forces_n = np.zeros((self.module_count, 3))
+        self.module_count = n = chain.module_count
+        self.geometry, self.bellows, self.joints = chain_records(chain.profiles)
+        self._relaxed = np.ones(n)
+        self._fitting_m = self.bellows["fitting_length_m"][:, None].copy()
+        self._motion = np.zeros(n, dtype=MOTION_DTYPE)
+        self._static_state = np.zeros((n, 3), dtype=BELLOWS_STATE_DTYPE)
 
     def heights(self, tilts_rad: np.ndarray) -> np.ndarray:
         """Bellows heights ``z`` (attachment distance minus fittings) ``(N, 3)`` [m]."""
-        from pneutrunk.modules.kinematics import bellows_kinematics_arrays
+        _, lengths, _ = chain_kinematics(self.geometry, tilts_rad)
+        return lengths - self._fitting_m
 
-        lengths, _ = bellows_kinematics_arrays(
-            tilts_rad[:, 0], tilts_rad[:, 1], self.top_points_m, self.base_points_m,
-            self.params[:, 0], self.params[:, 1])
-        return lengths - self.params[:, 2:3]
+    def torques(self, motion: np.ndarray, pressure_bar: np.ndarray, state: np.ndarray,
+                creep_relaxation: np.ndarray, update_state: bool) -> np.ndarray:
+        """Joint torques ``(N, 2)`` [N m] into ``motion["torque_nm"]`` (:func:`bellows_torques`).
 
-    def torques(self, tilts_rad: np.ndarray, rates_rad_s: np.ndarray, pressure_bar: np.ndarray,
-                slider_m: np.ndarray, creep_m: np.ndarray, creep_gain: np.ndarray,
-                update_state: bool, out: np.ndarray) -> np.ndarray:
-        """Joint torques ``(N, 2)`` [N m] into ``out`` (see :func:`bellows_torques`)."""
-        bellows_torques(tilts_rad, rates_rad_s, pressure_bar, slider_m, creep_m, creep_gain,
-                        self.params, self.top_points_m, self.base_points_m, update_state, out,
-                        self.last_forces_n)
-        return out
+        Args:
+            motion: ``(N,)`` :data:`~pneutrunk.modules.physics.forces.MOTION_DTYPE` records.
+            pressure_bar: ``(N, 3)`` pressures [bar].
+            state: ``(N, 3)`` bellows states
+                (:data:`~pneutrunk.modules.physics.forces.BELLOWS_STATE_DTYPE`).
+            creep_relaxation: ``(N,)`` creep relaxation per step.
+            update_state: Write the new slider and creep states back.
+        """
+        bellows_torques(self.geometry, self.bellows, self.joints, motion, pressure_bar, state,
+                        creep_relaxation, update_state)
+        return motion["torque_nm"]
 
     def static_torques(self, tilts_rad: np.ndarray, pressure_bar: np.ndarray,
                        slider_m: np.ndarray | None = None) -> np.ndarray:
@@ -78,14 +95,14 @@ class BellowsForceModel:
         With ``slider_m`` the hysteresis element acts as after a quasi-static move from that
         memory state; without, it is relaxed at the current heights.
         """
-        tilts = np.ascontiguousarray(tilts_rad, dtype=float)
-        slider = self.heights(tilts) if slider_m is None else np.array(slider_m, dtype=float)
-        creep = np.zeros_like(slider)
-        out = np.empty((self.module_count, 2))
-        bellows_torques(tilts, self._zero_rates, np.ascontiguousarray(pressure_bar, float),
-                        slider, creep, self._relaxed, self.params, self.top_points_m,
-                        self.base_points_m, False, out, np.empty((self.module_count, 3)))
-        return out
+        motion, state = self._motion, self._static_state
+        motion["tilt_rad"] = tilts_rad
+        motion["rate_rad_s"] = 0.0
+        state["slider_m"] = self.heights(tilts_rad) if slider_m is None else slider_m
+        bellows_torques(self.geometry, self.bellows, self.joints, motion,
+                        np.ascontiguousarray(pressure_bar, dtype=float), state, self._relaxed,
+                        False)
+        return motion["torque_nm"].copy()
 
 
 class ChainDynamics:
@@ -115,10 +132,13 @@ class ChainDynamics:
         self._idx = chain.tilt_q_index
         self._flat_idx = chain.tilt_q_index.reshape(-1)
         creep_time = np.array([p.bellows.creep_time_s for p in chain.profiles])
-        self._creep_gain = (self.dt_s / creep_time) / (1.0 + self.dt_s / creep_time)
-        self._tilts = np.zeros((n, 2))
-        self._rates = np.zeros((n, 2))
-        self._tau_tilt = np.zeros((n, 2))
+        self._creep_relaxation = (self.dt_s / creep_time) / (1.0 + self.dt_s / creep_time)
+        self._motion = np.zeros(n, dtype=MOTION_DTYPE)
+        # Field views made once: the step writes through them at 1 kHz.
+        self._tilt_view = self._motion["tilt_rad"]
+        self._rate_view = self._motion["rate_rad_s"]
+        self._torque_view = self._motion["torque_nm"]
+        self._bellows_state = np.zeros((n, 3), dtype=BELLOWS_STATE_DTYPE)
         self._tau = np.zeros(self.model.nv)
         self.setpoint_bar = np.zeros((n, 3))
         self._wrenches: tuple[tuple[int, int, ExternalWrench], ...] = ()
@@ -142,8 +162,26 @@ class ChainDynamics:
 
     @property
     def bellows_forces_n(self) -> np.ndarray:
-        """Axial bellows forces of the last step ``(N, 3)`` [N]."""
-        return self.forces.last_forces_n
+        """Axial bellows forces of the last step ``(N, 3)`` [N] (a view)."""
+        return self._bellows_state["force_n"]
+
+    @property
+    def slider_m(self) -> np.ndarray:
+        """Hysteresis (play-operator) memory ``(N, 3)`` [m] (a view)."""
+        return self._bellows_state["slider_m"]
+
+    @slider_m.setter
+    def slider_m(self, value: np.ndarray) -> None:
+        self._bellows_state["slider_m"] = value
+
+    @property
+    def creep_m(self) -> np.ndarray:
+        """Creep dashpot positions ``(N, 3)`` [m] (a view)."""
+        return self._bellows_state["creep_m"]
+
+    @creep_m.setter
+    def creep_m(self, value: np.ndarray) -> None:
+        self._bellows_state["creep_m"] = value
 
     def bellows_heights_m(self) -> np.ndarray:
         """Current bellows heights ``(N, 3)`` [m]."""
@@ -226,15 +264,16 @@ class ChainDynamics:
         dt = self.dt_s
         idx = self._flat_idx
         model, data = self.model, self.data
-        tilts, rates, tau_tilt, tau = self._tilts, self._rates, self._tau_tilt, self._tau
-        forces, regulators = self.forces, self.regulators
+        tilt_idx, tau = self._idx, self._tau
+        tilts, rates, torques = self._tilt_view, self._rate_view, self._torque_view
+        forces, regulators, motion = self.forces, self.regulators, self._motion
+        state, relaxation = self._bellows_state, self._creep_relaxation
         for _ in range(steps):
             regulators.step(self.setpoint_bar, dt)
-            tilts.reshape(-1)[:] = self.q[idx]
-            rates.reshape(-1)[:] = self.v[idx]
-            forces.torques(tilts, rates, regulators.pressure_bar, self.slider_m, self.creep_m,
-                           self._creep_gain, True, tau_tilt)
-            tau[idx] = tau_tilt.reshape(-1)
+            tilts[...] = self.q[tilt_idx]
+            rates[...] = self.v[tilt_idx]
+            forces.torques(motion, regulators.pressure_bar, state, relaxation, True)
+            tau[idx] = torques.reshape(-1)
             if self._wrenches:
                 a = pin.aba(model, data, self.q, self.v, tau, self._external_forces())
             else:

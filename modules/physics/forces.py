@@ -1,143 +1,175 @@
-"""Compiled per-step kernels of the bellows physics (the twin's hot path).
+"""Compiled per-step kernels of the chain twin (its 1 kHz hot path).
 
 The twin steps at 1 kHz and must run far faster than real time; a handful of NumPy calls
-on 3-element arrays already costs tens of microseconds, so the per-bellows arithmetic
-(eq. 1 lengths and Jacobian, eq. 4 free length, eq. 8 stiffness, play and creep elements,
-virtual-work torques, regulator lag) is written here once, compiled with Numba, and used
-by both the dynamics and the statics. The closed forms mirror
-:func:`pneutrunk.modules.kinematics.bellows_kinematics_arrays` and
-:mod:`pneutrunk.modules.physics.bellows`; tests check the kernels against those references.
+on 3-element arrays already costs tens of microseconds, so the per-module loop (eq. 1
+lengths and Jacobian, the bellows force of :mod:`pneutrunk.modules.physics.bellows`,
+virtual-work torques, joint elements, regulator lag) is compiled with Numba. The kernels
+hold no equation of their own: they call
+:func:`~pneutrunk.modules.kinematics.bellows_length_and_jacobian` and the bellows functions,
+the only copies.
 
-Parameter layout: one row per module of :data:`PARAM_COLUMNS`.
+Parameters and states are structured arrays with named fields (:data:`JOINT_DTYPE`,
+:data:`MOTION_DTYPE`, :data:`BELLOWS_STATE_DTYPE`, :data:`REGULATOR_DTYPE`, and the geometry
+and bellows records of :mod:`pneutrunk.modules.kinematics` and
+:mod:`pneutrunk.modules.physics.bellows`): one argument per structure, as cheap to pass as a
+plain array.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from numba import njit
 
-ATMOSPHERE_PA = 101_325.0
-
-PARAM_COLUMNS = (
-    "h1_m", "h2_m", "fitting_m", "c3", "c2", "c1", "c0", "free_length_scale", "area_m2",
-    "area_slope", "tube_volume_m3", "polytropic_n", "material_k", "damping", "presliding_k",
-    "play_half_width_m", "creep_k", "bending_k", "joint_damping", "stop_k", "stop_x_lo",
-    "stop_x_hi", "stop_y_lo", "stop_y_hi",
+from pneutrunk.modules.kinematics import bellows_length_and_jacobian, geometry_records
+from pneutrunk.modules.physics.bellows import (
+    axial_force,
+    bellows_records,
+    creep_update,
+    play_update,
 )
-COL = {name: i for i, name in enumerate(PARAM_COLUMNS)}
+from pneutrunk.modules.profile.parameters import ModuleProfile, RegulatorParams
+
+#: The module's joint elements: bending stiffness [N m/rad], joint damping [N m s/rad],
+#: stop stiffness [N m/rad] and the tilt limits ``[[x_lo, x_hi], [y_lo, y_hi]]`` [rad].
+JOINT_DTYPE = np.dtype([
+    ("bending_stiffness_nm_per_rad", np.float64),
+    ("joint_damping_nm_s_per_rad", np.float64),
+    ("stop_stiffness_nm_per_rad", np.float64),
+    ("tilt_limits_rad", np.float64, (2, 2)),
+], align=True)
+#: Per module: tilts ``(alpha_x, alpha_y)`` [rad] and rates [rad/s] in, torques [N m] out.
+MOTION_DTYPE = np.dtype([
+    ("tilt_rad", np.float64, (2,)),
+    ("rate_rad_s", np.float64, (2,)),
+    ("torque_nm", np.float64, (2,)),
+], align=True)
+#: Per bellows: play-operator slider [m], creep dashpot position [m], last axial force [N].
+BELLOWS_STATE_DTYPE = np.dtype([
+    ("slider_m", np.float64),
+    ("creep_m", np.float64),
+    ("force_n", np.float64),
+], align=True)
+#: Per module and step: fill and exhaust factors ``1 - exp(-dt/T)``, largest rise and fall
+#: per step [bar] (both positive), working maximum [bar].
+REGULATOR_DTYPE = np.dtype([
+    ("fill_factor", np.float64),
+    ("exhaust_factor", np.float64),
+    ("max_rise_bar", np.float64),
+    ("max_fall_bar", np.float64),
+    ("working_max_bar", np.float64),
+], align=True)
+#: Damping inside a mechanical stop, as a multiple of the joint damping (a stop is stiff:
+#: without it the tilt would ring against the stop).
+STOP_DAMPING_FACTOR = 20.0
+
+
+def joint_records(profiles: Sequence[ModuleProfile]) -> np.ndarray:
+    """The :data:`JOINT_DTYPE` records ``(N,)`` of a sequence of profiles."""
+    out = np.zeros(len(profiles), dtype=JOINT_DTYPE)
+    for m, p in enumerate(profiles):
+        out[m]["bending_stiffness_nm_per_rad"] = p.bending_stiffness_nm_per_rad
+        out[m]["joint_damping_nm_s_per_rad"] = p.joint_damping_nm_s_per_rad
+        out[m]["stop_stiffness_nm_per_rad"] = p.stop_stiffness_nm_per_rad
+        out[m]["tilt_limits_rad"] = p.tilt_limits_rad
+    return out
+
+
+def chain_records(profiles: Sequence[ModuleProfile]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Geometry, bellows and joint records ``(N,)`` each of a sequence of profiles."""
+    return (geometry_records(profiles), bellows_records([p.bellows for p in profiles]),
+            joint_records(profiles))
+
+
+def regulator_records(params: Sequence[RegulatorParams], dt_s: float) -> np.ndarray:
+    """The :data:`REGULATOR_DTYPE` records ``(N,)`` of the regulators at step ``dt_s`` [s]."""
+    out = np.zeros(len(params), dtype=REGULATOR_DTYPE)
+    for m, r in enumerate(params):
+        out[m]["fill_factor"] = 1.0 - math.exp(-dt_s / r.fill_time_constant_s)
+        out[m]["exhaust_factor"] = 1.0 - math.exp(-dt_s / r.exhaust_time_constant_s)
+        out[m]["max_rise_bar"] = r.fill_rate_limit_bar_per_s * dt_s
+        out[m]["max_fall_bar"] = r.exhaust_rate_limit_bar_per_s * dt_s
+        out[m]["working_max_bar"] = r.working_max_bar
+    return out
 
 
 @njit(cache=True)
-def bellows_row(prm, top, base, m, i, sx, cx, sy, cy):  # pragma: no cover - compiled
-    """Height ``z`` [m] and ``dz/d(alpha_x, alpha_y)`` [m/rad] of bellows ``i`` of module ``m``.
-
-    ``sx, cx, sy, cy`` are the sines and cosines of the module's tilts; ``prm``, ``top`` and
-    ``base`` as in :func:`bellows_torques`. The one compiled copy of eq. 1 and its Jacobian
-    (the resolver's kernels call it too).
-    """
-    h1 = prm[m, 0]
-    h2 = prm[m, 1]
-    bx = top[m, i, 0]
-    by = top[m, i, 1]
-    rx_y = cx * by - sx * h2
-    rx_z = sx * by + cx * h2
-    dx = cy * bx + sy * rx_z - base[m, i, 0]
-    dy = rx_y - base[m, i, 1]
-    dz = h1 - sy * bx + cy * rx_z - base[m, i, 2]
-    length = math.sqrt(dx * dx + dy * dy + dz * dz)
-    jx = (dx * sy * rx_y - dy * rx_z + dz * cy * rx_y) / length
-    jy = (dx * (-sy * bx + cy * rx_z) + dz * (-cy * bx - sy * rx_z)) / length
-    return length - prm[m, 2], jx, jy
-
-
-@njit(cache=True)
-def bellows_torques(tilts, rates, pressure, slider, creep, creep_gain, prm, top, base,
-                    update_state, tau_out, force_out):  # pragma: no cover - compiled
+def bellows_torques(geometry, bellows, joints, motion, pressure_bar, state, creep_relaxation,
+                    update_state):  # pragma: no cover - compiled
     """Joint torques of every module from its bellows and joint elements.
 
     Args:
-        tilts: ``(N, 2)`` tilts ``(alpha_x, alpha_y)`` [rad].
-        rates: ``(N, 2)`` tilt rates [rad/s].
-        pressure: ``(N, 3)`` bellows pressures [bar].
-        slider: ``(N, 3)`` play-operator memory [m] (updated when ``update_state``).
-        creep: ``(N, 3)`` viscoelastic dashpot positions [m] (updated likewise).
-        creep_gain: Implicit-Euler relaxation factor ``(dt/T)/(1 + dt/T)`` per module
-            ``(N,)``; 1 means fully relaxed (statics).
-        prm: ``(N, len(PARAM_COLUMNS))`` parameters.
-        top: ``(N, 3, 3)`` top attachment points [m].
-        base: ``(N, 3, 3)`` base attachment points [m].
+        geometry: ``(N,)`` geometry records (:data:`~pneutrunk.modules.kinematics.GEOMETRY_DTYPE`).
+        bellows: ``(N,)`` bellows records
+            (:data:`~pneutrunk.modules.physics.bellows.BELLOWS_DTYPE`).
+        joints: ``(N,)`` :data:`JOINT_DTYPE` records.
+        motion: ``(N,)`` :data:`MOTION_DTYPE` records; ``torque_nm`` is written [N m].
+        pressure_bar: ``(N, 3)`` bellows pressures [bar].
+        state: ``(N, 3)`` :data:`BELLOWS_STATE_DTYPE` records; ``force_n`` is written, the
+            slider and creep states only when ``update_state``.
+        creep_relaxation: ``(N,)`` implicit-Euler relaxation ``(dt/T)/(1 + dt/T)`` of the
+            creep arm; 1 means fully relaxed (statics).
         update_state: Write the new slider and creep states back.
-        tau_out: ``(N, 2)`` output torques [N m].
-        force_out: ``(N, 3)`` output axial bellows forces [N].
     """
-    n = tilts.shape[0]
-    for m in range(n):
-        ax = tilts[m, 0]
-        ay = tilts[m, 1]
-        sx = math.sin(ax)
-        cx = math.cos(ax)
-        sy = math.sin(ay)
-        cy = math.cos(ay)
+    for m in range(motion.shape[0]):
+        module = geometry[m]
+        bell = bellows[m]
+        joint = joints[m]
+        tilt = motion[m].tilt_rad
+        rate = motion[m].rate_rad_s
+        sx = math.sin(tilt[0])
+        cx = math.cos(tilt[0])
+        sy = math.sin(tilt[1])
+        cy = math.cos(tilt[1])
         tx = 0.0
         ty = 0.0
         for i in range(3):
-            z, jx, jy = bellows_row(prm, top, base, m, i, sx, cx, sy, cy)
-            z_rate = jx * rates[m, 0] + jy * rates[m, 1]
-            p = pressure[m, i]
-            z_free = (prm[m, 6] + prm[m, 7] * ((prm[m, 3] * p + prm[m, 4]) * p + prm[m, 5]) * p)
-            z_free *= 1e-4
-            p_gauge = p * 1e5
-            volume = prm[m, 10] + prm[m, 8] * max(z, 1e-3)
-            k = ((p_gauge + ATMOSPHERE_PA) * prm[m, 11] * prm[m, 8] * prm[m, 8] / volume
-                 + p_gauge * prm[m, 9] + prm[m, 12])
-            force = k * (z_free - z) - prm[m, 13] * z_rate
-            hw = prm[m, 15]
-            s = min(max(slider[m, i], z - hw), z + hw)
-            c = creep[m, i] + creep_gain[m] * (z - creep[m, i])
-            force -= prm[m, 14] * (z - s) + prm[m, 16] * (z - c)
+            length, jx, jy = bellows_length_and_jacobian(module, i, sx, cx, sy, cy)
+            z = length - bell.fitting_length_m
+            slider = play_update(state[m, i].slider_m, z, bell.play_half_width_m)
+            creep = creep_update(state[m, i].creep_m, z, creep_relaxation[m])
+            force = axial_force(bell, pressure_bar[m, i], z, jx * rate[0] + jy * rate[1],
+                                slider, creep)
             if update_state:
-                slider[m, i] = s
-                creep[m, i] = c
-            force_out[m, i] = force
+                state[m, i].slider_m = slider
+                state[m, i].creep_m = creep
+            state[m, i].force_n = force
             tx += jx * force
             ty += jy * force
         for a in range(2):
-            angle = tilts[m, a]
-            rate = rates[m, a]
-            t = (tx if a == 0 else ty) - prm[m, 17] * angle - prm[m, 18] * rate
-            lo = prm[m, 20 + 2 * a]
-            hi = prm[m, 21 + 2 * a]
-            if angle < lo:
-                t -= prm[m, 19] * (angle - lo) + 20.0 * prm[m, 18] * rate
-            elif angle > hi:
-                t -= prm[m, 19] * (angle - hi) + 20.0 * prm[m, 18] * rate
-            tau_out[m, a] = t
+            angle = tilt[a]
+            t = ((tx if a == 0 else ty) - joint.bending_stiffness_nm_per_rad * angle
+                 - joint.joint_damping_nm_s_per_rad * rate[a])
+            lo = joint.tilt_limits_rad[a, 0]
+            hi = joint.tilt_limits_rad[a, 1]
+            if angle < lo or angle > hi:
+                edge = lo if angle < lo else hi
+                t -= (joint.stop_stiffness_nm_per_rad * (angle - edge)
+                      + STOP_DAMPING_FACTOR * joint.joint_damping_nm_s_per_rad * rate[a])
+            motion[m].torque_nm[a] = t
 
 
 @njit(cache=True)
-def regulator_step(setpoint, pressure, fill, exhaust, rise, fall, max_bar):  # pragma: no cover
+def regulator_step(setpoint_bar, pressure_bar, regulators):  # pragma: no cover - compiled
     """Rate-limited first-order lag of every regulator, in place.
 
     Args:
-        setpoint: ``(N, 3)`` commanded pressures [bar].
-        pressure: ``(N, 3)`` actual pressures [bar], updated.
-        fill: ``(N,)`` per-step fill factor ``1 - exp(-dt/T_fill)``.
-        exhaust: ``(N,)`` per-step exhaust factor.
-        rise: ``(N,)`` largest rise per step [bar].
-        fall: ``(N,)`` largest fall per step [bar] (positive).
-        max_bar: ``(N,)`` working maximum [bar].
+        setpoint_bar: ``(N, 3)`` commanded pressures [bar].
+        pressure_bar: ``(N, 3)`` actual pressures [bar], updated.
+        regulators: ``(N,)`` :data:`REGULATOR_DTYPE` records.
     """
-    for m in range(pressure.shape[0]):
+    for m in range(pressure_bar.shape[0]):
+        r = regulators[m]
         for i in range(3):
-            target = min(max(setpoint[m, i], 0.0), max_bar[m])
-            error = target - pressure[m, i]
+            target = min(max(setpoint_bar[m, i], 0.0), r.working_max_bar)
+            error = target - pressure_bar[m, i]
             if error > 0:
-                change = min(fill[m] * error, rise[m])
+                change = min(r.fill_factor * error, r.max_rise_bar)
             else:
-                change = max(exhaust[m] * error, -fall[m])
-            pressure[m, i] += change
+                change = max(r.exhaust_factor * error, -r.max_fall_bar)
+            pressure_bar[m, i] += change
 
 
 @njit(cache=True)
@@ -146,35 +178,3 @@ def integrate(q, v, a, dt):  # pragma: no cover - compiled
     for j in range(q.shape[0]):
         v[j] += dt * a[j]
         q[j] += dt * v[j]
-
-
-def pack_parameters(profiles) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Kernel parameter rows and attachment points of a sequence of module profiles.
-
-    Returns:
-        ``(prm (N, P), top (N, 3, 3), base (N, 3, 3))``.
-    """
-    from pneutrunk.modules.kinematics import (
-        ModuleGeometry,  # local: geometry imports nothing from here
-    )
-
-    rows = []
-    tops = []
-    bases = []
-    for p in profiles:
-        b = p.bellows
-        c3, c2, c1, c0 = b.free_length_coeffs_01mm
-        lim = p.tilt_limits_rad
-        rows.append([
-            p.joint_height_m, p.top_offset_m, b.fitting_length_m, c3, c2, c1, c0,
-            b.free_length_scale, b.effective_area_m2, b.area_slope_m2_per_m, b.tube_volume_m3,
-            b.polytropic_index, b.material_stiffness_n_per_m, b.damping_n_s_per_m,
-            b.friction_presliding_n_per_m, b.friction_force_n / b.friction_presliding_n_per_m,
-            b.creep_stiffness_n_per_m, p.bending_stiffness_nm_per_rad,
-            p.joint_damping_nm_s_per_rad, p.stop_stiffness_nm_per_rad,
-            lim[0, 0], lim[0, 1], lim[1, 0], lim[1, 1],
-        ])
-        g = ModuleGeometry(p)
-        tops.append(g.top_points_m)
-        bases.append(g.base_points_m)
-    return np.array(rows, dtype=float), np.stack(tops), np.stack(bases)

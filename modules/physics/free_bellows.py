@@ -35,10 +35,9 @@ class FreeBellows:
         self.creep_m = z0
         self.external_force_n = 0.0
         self._setpoint = np.zeros((1, 3))
-        b = bellows_params
-        self._half_width = b.friction_force_n / b.friction_presliding_n_per_m
+        self._record = bellows.bellows_records([bellows_params]).view(np.recarray)[0]
         g = dt_s / bellows_params.creep_time_s
-        self._creep_gain = g / (1.0 + g)
+        self._creep_relaxation = g / (1.0 + g)
 
     @property
     def pressure_bar(self) -> float:
@@ -51,19 +50,18 @@ class FreeBellows:
 
     def step(self, steps: int = 1) -> None:
         """Advance ``steps`` integration steps."""
-        p = self.params
+        record, mass = self._record, self.params.end_mass_kg
         dt = self.dt_s
         for _ in range(steps):
             pressure = self.regulator.step(self._setpoint, dt)[0, 0]
             z = self.height_m
-            force = float(bellows.spring_force_n(p, pressure, z))
-            force -= p.damping_n_s_per_m * self.velocity_m_s
-            self.slider_m = min(max(self.slider_m, z - self._half_width), z + self._half_width)
-            self.creep_m += self._creep_gain * (z - self.creep_m)
-            force -= p.friction_presliding_n_per_m * (z - self.slider_m)
-            force -= p.creep_stiffness_n_per_m * (z - self.creep_m)
-            force += self.external_force_n
-            self.velocity_m_s += dt * force / p.end_mass_kg
+            self.slider_m = float(bellows.play_update(self.slider_m, z,
+                                                      record.play_half_width_m))
+            self.creep_m = bellows.creep_update(self.creep_m, z, self._creep_relaxation)
+            force = bellows.axial_force(record, pressure, z, self.velocity_m_s, self.slider_m,
+                                        self.creep_m)
+            force = float(force) + self.external_force_n
+            self.velocity_m_s += dt * force / mass
             self.height_m += dt * self.velocity_m_s
 
     def run(self, duration_s: float, record: bool = False) -> np.ndarray | None:

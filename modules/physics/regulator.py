@@ -6,7 +6,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from pneutrunk.modules.physics.forces import regulator_step
+from pneutrunk.modules.physics.forces import regulator_records, regulator_step
 from pneutrunk.modules.profile.parameters import RegulatorParams
 
 
@@ -23,21 +23,14 @@ class RegulatorBank:
 
     def __init__(self, params: Sequence[RegulatorParams]) -> None:
         self.params = tuple(params)
-        col = lambda name: np.array([getattr(p, name) for p in self.params])  # noqa: E731
-        self._fill_tau = col("fill_time_constant_s")
-        self._exhaust_tau = col("exhaust_time_constant_s")
-        self._fill_rate = col("fill_rate_limit_bar_per_s")
-        self._exhaust_rate = col("exhaust_rate_limit_bar_per_s")
-        self.max_bar = col("working_max_bar")
+        self.max_bar = np.array([p.working_max_bar for p in self.params])
         self.pressure_bar = np.zeros((len(self.params), 3))
         self._dt_cached: float | None = None
+        self._per_step = regulator_records(self.params, 1e-3)
 
     def _factors(self, dt_s: float) -> None:
         if self._dt_cached != dt_s:
-            self._fill = 1.0 - np.exp(-dt_s / self._fill_tau)
-            self._exhaust = 1.0 - np.exp(-dt_s / self._exhaust_tau)
-            self._rise = self._fill_rate * dt_s
-            self._fall = self._exhaust_rate * dt_s
+            self._per_step = regulator_records(self.params, dt_s)
             self._dt_cached = dt_s
 
     def step(self, setpoint_bar: np.ndarray, dt_s: float) -> np.ndarray:
@@ -51,6 +44,5 @@ class RegulatorBank:
             The new pressures ``(N, 3)`` [bar] (the internal array; do not modify).
         """
         self._factors(dt_s)
-        regulator_step(setpoint_bar, self.pressure_bar, self._fill, self._exhaust, self._rise,
-                       self._fall, self.max_bar)
+        regulator_step(setpoint_bar, self.pressure_bar, self._per_step)
         return self.pressure_bar

@@ -14,6 +14,7 @@ import numpy as np
 import pinocchio as pin
 
 from pneutrunk.modules.errors import InvalidInputError
+from pneutrunk.modules.physics.bellows import play_update
 from pneutrunk.modules.physics.dynamics import BellowsForceModel
 from pneutrunk.modules.physics.multibody import ChainModel
 
@@ -124,8 +125,8 @@ class StaticSolver:
         new_slider = None
         if slider_m is not None:
             z = self.forces.heights(tilts)
-            hw = self.forces.params[:, 15:16]
-            new_slider = np.clip(slider_m, z - hw, z + hw)
+            half_width = self.forces.bellows["play_half_width_m"][:, None]
+            new_slider = play_update(np.asarray(slider_m, dtype=float), z, half_width)
         return Equilibrium(tilts, residual_norm, iterations, new_slider)
 
     def relaxed_slider(self, tilts_rad: np.ndarray) -> np.ndarray:

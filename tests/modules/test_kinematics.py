@@ -71,3 +71,38 @@ def test_tilt_directions_follow_the_bellows(geometry):
 def test_non_finite_tilt_is_rejected(geometry, bad):
     with pytest.raises(InvalidInputError, match="alpha"):
         geometry.kinematics(bad, 0.0)
+
+
+def _reference_lengths(geometry: ModuleGeometry, ax: np.ndarray, ay: np.ndarray) -> np.ndarray:
+    """NumPy reference of eq. 1: ``|a_i - Tz(h1) Ry Rx Tz(h2) b_i|``, matrix by matrix."""
+    out = np.empty(ax.shape + (3,))
+    for k in np.ndindex(ax.shape):
+        sx, cx, sy, cy = np.sin(ax[k]), np.cos(ax[k]), np.sin(ay[k]), np.cos(ay[k])
+        rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
+        ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+        for i in range(3):
+            b = geometry.top_points_m[i] + [0, 0, geometry.top_offset_m]
+            top = ry @ rx @ b + [0, 0, geometry.joint_height_m]
+            out[k + (i,)] = np.linalg.norm(top - geometry.base_points_m[i])
+    return out
+
+
+def test_compiled_lengths_match_the_numpy_reference(geometry):
+    rng = np.random.default_rng(4)
+    ax, ay = rng.uniform(-0.6, 0.6, size=(2, 7, 3))
+    np.testing.assert_allclose(geometry.bellows_lengths(ax, ay),
+                               _reference_lengths(geometry, ax, ay), atol=1e-14)
+
+
+def test_chain_kinematics_evaluates_each_module_at_its_own_tilt():
+    from pneutrunk.modules.kinematics import chain_kinematics, geometry_records
+
+    profiles = [PNEUTRUNK, PNEUTRUNK]
+    tilts = np.array([[0.1, -0.2], [-0.3, 0.05]])
+    points, lengths, jac = chain_kinematics(geometry_records(profiles), tilts)
+    single = ModuleGeometry(PNEUTRUNK)
+    for k in range(2):
+        kin = single.kinematics(tilts[k, 0], tilts[k, 1])
+        np.testing.assert_allclose(lengths[k], kin.lengths_m, atol=1e-15)
+        np.testing.assert_allclose(jac[k], kin.jacobian_m_per_rad, atol=1e-15)
+        np.testing.assert_allclose(points[k], single.top_points_in_base(*tilts[k]), atol=1e-15)

@@ -96,3 +96,23 @@ def test_sensor_noise_has_the_configured_spread():
                         np.random.default_rng(0))
     samples = sensor.measure_deg(np.zeros(20000))
     assert np.std(samples) == pytest.approx(0.2, rel=0.05)
+
+
+def test_stiffness_matches_the_numpy_reference_of_equation_8():
+    b = PNEUTRUNK.bellows
+    p = np.linspace(0.0, 5.0, 6)
+    z = np.linspace(0.0005, 0.2, 6)
+    # Reference: k = P_abs n A^2 / V + P_gauge dA/dz + k_rubber, V = V_tube + A max(z, 1 mm).
+    p_pa = p * 1e5
+    volume = b.tube_volume_m3 + b.effective_area_m2 * np.maximum(z, 1e-3)
+    expected = ((p_pa + 101_325.0) * b.polytropic_index * b.effective_area_m2 ** 2 / volume
+                + p_pa * b.area_slope_m2_per_m + b.material_stiffness_n_per_m)
+    np.testing.assert_allclose(bellows.stiffness_n_per_m(b, p, z), expected, rtol=1e-13)
+
+
+def test_free_length_matches_the_numpy_reference_of_equation_4():
+    b = PNEUTRUNK.bellows
+    p = np.linspace(0.0, 5.0, 6)
+    c3, c2, c1, c0 = b.free_length_coeffs_01mm
+    expected = (c0 + b.free_length_scale * (c3 * p**3 + c2 * p**2 + c1 * p)) * 1e-4
+    np.testing.assert_allclose(bellows.free_length_m(b, p), expected, rtol=1e-13)
