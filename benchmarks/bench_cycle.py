@@ -56,7 +56,7 @@ def bench(modules: int, cycles: int, seed: int = 0) -> dict:
         chain.command_pose(goals[g])
         chain.task_every = 1 if task_every == 1 else task_every
         for _ in range(cycles):
-            if task_every == 1 and chain._motion is None:
+            if task_every == 1 and not chain.in_motion:
                 g = (g + 1) % len(goals)
                 chain.command_pose(goals[g], motion_time_s=1.0)
             times.append(chain.cycle())

@@ -6,12 +6,26 @@ and each module's adapter behind its :class:`~pneutrunk.modules.hardware.safety.
 the ``sim`` adapter the modules are views onto one shared chain twin whose physics runs at its
 own rate between control cycles.
 
-A goal (:mod:`pneutrunk.cascade.goals`) is reached along a smooth task-space path: at every task
-tick the resolver solves the path's current pose, warm-started from the current references, and
-hands each module its tilt and ``P_agr`` targets; at every control tick each module reads
+I/O timing: the one model of every run loop (:mod:`~pneutrunk.modules.hardware.output_latch`):
+the pressures a module writes in control cycle ``k`` reach its regulators at the start of cycle
+``k + 1``, as the PLC's 10 ms task writes its outputs at the end of the cycle in which it read
+the inputs. The ``sim`` adapter implements it; a hardware adapter gets it from the PLC.
+
+A goal (:mod:`pneutrunk.cascade.goals`) is reached along a *task reference*, a callable
+``reference(t_s) -> Goal`` with a ``duration_s`` (:class:`TaskReference`), that a *path planner*
+(:class:`PathPlanner`) builds from the start pose, the goal and a duration. At every task tick
+the resolver solves the reference's current goal, warm-started from the current references,
+and hands each module its tilt and ``P_agr`` targets; at every control tick each module reads
 its sensors, runs its FFvI and writes its three pressures through its safety layer. The run
 log records every control cycle; timing statistics cover the cycle's computation (resolver,
 controllers, adapter reads and writes), not the twin's physics.
+
+Path planners live one level up, in ``pneutrunk.planners``, which may import this package but
+not the reverse. So the default planner, the minimum-jerk SE3 path
+(``pneutrunk.planners.path.MinimumJerkPath``), is named here, not imported: it is loaded by
+name on first use, like an entry point (:data:`DEFAULT_PATH_PLANNER`,
+:func:`load_path_planner`), and any other planner can be passed in
+(``RuntimeOptions(path_planner=...)``).
 
 Example::
 
@@ -28,11 +42,13 @@ Example::
 from __future__ import annotations
 
 import dataclasses
+import importlib.metadata
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 import pinocchio as pin
@@ -57,10 +73,73 @@ from pneutrunk.modules.hardware.sim import SimulatedChain
 RATE_FILTER_S = 0.05
 POSITION_TOLERANCE_MM = 2.0
 ORIENTATION_TOLERANCE_DEG = 1.0
+#: The planner :meth:`Chain.move_to` uses unless told otherwise, as an entry-point value
+#: ``module:attribute`` (loaded by name: ``cascade`` must not import ``planners``).
+DEFAULT_PATH_PLANNER = "pneutrunk.planners.path:MinimumJerkPath"
 
 
 class ChainRuntimeError(CascadeError):
     """The run loop cannot continue (a module faulted, an adapter is unknown)."""
+
+
+class TaskReference(Protocol):
+    """What the run loop follows: a goal for every time of a motion.
+
+    Attributes:
+        duration_s: When the motion ends [s]; from then on the reference's goal holds.
+    """
+
+    duration_s: float
+
+    def __call__(self, t_s: float) -> Goal:
+        """The goal to resolve at ``t_s`` [s] after the motion started."""
+        ...
+
+
+class PathPlanner(Protocol):
+    """Builds the task reference from the start pose to a goal in a given time."""
+
+    def __call__(self, start: pin.SE3, goal: Goal, duration_s: float) -> TaskReference:
+        """The reference from tool pose ``start`` to ``goal`` in ``duration_s`` [s]."""
+        ...
+
+
+def load_path_planner(spec: str) -> PathPlanner:
+    """The planner named by an entry-point value ``package.module:attribute``.
+
+    Raises:
+        ChainRuntimeError: If it cannot be loaded.
+    """
+    entry = importlib.metadata.EntryPoint(name="path_planner", value=spec,
+                                          group="pneutrunk.path_planners")
+    try:
+        return entry.load()
+    except (ImportError, AttributeError) as exc:
+        raise ChainRuntimeError(f"cannot load the path planner '{spec}': {exc}") from exc
+
+
+@dataclass(frozen=True)
+class RuntimeOptions:
+    """How the run loop moves, compensates and draws (the defaults suit the twin).
+
+    Attributes:
+        path_planner: Builds the task reference of each goal: a :class:`PathPlanner`, or its
+            entry-point value ``module:attribute`` (default :data:`DEFAULT_PATH_PLANNER`).
+        tilt_speed_deg_s: Largest module tilt rate the task-space path asks for [deg/s].
+        stiffness_ramp_s: Duration of a stiffness change requested by a goal [s].
+        load_compensation: Add the load feed-forward and the sway damping of
+            :mod:`pneutrunk.cascade.runtime.load_compensation`.
+        sway_damping_ratio: Damping ratio the sway damping aims at per module.
+        viewer_rate_hz: Viewer updates per second of chain time [Hz] (the viewer's own
+            ``frame_rate_hz`` when it has one, so a recording plays back in real time).
+    """
+
+    path_planner: PathPlanner | str = field(default=DEFAULT_PATH_PLANNER)
+    tilt_speed_deg_s: float = 15.0
+    stiffness_ramp_s: float = 1.5
+    load_compensation: bool = True
+    sway_damping_ratio: float = 1.5
+    viewer_rate_hz: float = 25.0
 
 
 @dataclass(frozen=True)
@@ -120,20 +199,6 @@ class GoalOutcome:
     faults: tuple[str, ...]
 
 
-def _min_jerk(s: float) -> float:
-    s = min(max(s, 0.0), 1.0)
-    return s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
-
-
-def _slerp_axis(a: np.ndarray, b: np.ndarray, s: float) -> np.ndarray:
-    cross = np.cross(a, b)
-    n = float(np.linalg.norm(cross))
-    angle = math.atan2(n, float(a @ b))
-    if n < 1e-12:
-        return b.copy()
-    return pin.exp3(cross / n * angle * s) @ a
-
-
 class Chain:
     """A running cascade: model, resolver, controllers, adapters, run log.
 
@@ -145,27 +210,25 @@ class Chain:
         realtime: Pace the loop to the wall clock (for watching); otherwise as fast as
             the machine runs.
         safety: Safety configuration per module (``None``: from each module's profile).
-        viewer_rate_hz: Viewer updates per second of chain time [Hz] (the viewer's own
-            ``frame_rate_hz`` when it has one, so a recording plays back in real time).
-        stiffness_ramp_s: Duration of a stiffness change requested by a goal [s].
-        tilt_speed_deg_s: Largest module tilt rate the task-space path asks for [deg/s].
-        load_compensation: Add the load feed-forward and the sway damping of
-            :mod:`pneutrunk.cascade.runtime.load_compensation`.
-        sway_damping_ratio: Damping ratio the sway damping aims at per module.
         adapters: One hardware adapter per module, base to tip (e.g. an OPC UA client);
             ``None`` builds the ``sim`` adapters of the config on one shared chain twin.
             With hardware adapters the loop runs on the wall clock.
+        options: Path planner, tilt speed, stiffness ramp, load compensation, viewer rate
+            (``None``: :class:`RuntimeOptions` defaults).
     """
 
     def __init__(self, config: ChainConfig, *, seed: int | None = 0,
                  log_path: str | Path | None = None, viewer: object | None = None,
                  realtime: bool = False, safety: Sequence[SafetyConfig] | None = None,
-                 viewer_rate_hz: float = 25.0, stiffness_ramp_s: float = 1.5,
-                 tilt_speed_deg_s: float = 15.0, load_compensation: bool = True,
-                 sway_damping_ratio: float = 1.5,
-                 adapters: Sequence[ModuleAdapter] | None = None) -> None:
+                 adapters: Sequence[ModuleAdapter] | None = None,
+                 options: RuntimeOptions | None = None) -> None:
         from pneutrunk.cascade.resolver.solver import Resolver
 
+        options = options if options is not None else RuntimeOptions()
+        self.options = options
+        self.path_planner: PathPlanner = (load_path_planner(options.path_planner)
+                                          if isinstance(options.path_planner, str)
+                                          else options.path_planner)
         self.config = config
         self.built = build_chain(config)
         n = self.built.module_count
@@ -192,8 +255,8 @@ class Chain:
         for ctrl, s in zip(self.controllers, start_stiffness, strict=True):
             ctrl.set_stiffness(float(s))
         self.load_compensation = (LoadCompensation(self.built.model,
-                                                   damping_ratio=sway_damping_ratio)
-                                  if load_compensation else None)
+                                                   damping_ratio=options.sway_damping_ratio)
+                                  if options.load_compensation else None)
         rates = config.rates
         self.control_period_s = 1.0 / rates.control_rate_hz
         self.task_every = max(1, int(round(rates.control_rate_hz / rates.task_rate_hz)))
@@ -216,10 +279,10 @@ class Chain:
         self.modules = [SafetyLayer(a, s) for a, s in zip(adapters, safety, strict=True)]
         self.viewer = viewer
         self.realtime = realtime
-        viewer_rate_hz = float(getattr(viewer, "frame_rate_hz", viewer_rate_hz))
+        viewer_rate_hz = float(getattr(viewer, "frame_rate_hz", options.viewer_rate_hz))
         self.viewer_every = max(1, int(round(rates.control_rate_hz / viewer_rate_hz)))
-        self.stiffness_ramp_s = float(stiffness_ramp_s)
-        self.tilt_speed_deg_s = float(tilt_speed_deg_s)
+        self.stiffness_ramp_s = float(options.stiffness_ramp_s)
+        self.tilt_speed_deg_s = float(options.tilt_speed_deg_s)
         self.log = (RunLogWriter(log_path, n, {
             "config": config.name, "task_rate_hz": rates.task_rate_hz,
             "control_rate_hz": rates.control_rate_hz, "physics_rate_hz": rates.physics_rate_hz})
@@ -231,7 +294,8 @@ class Chain:
         self.readback_bar = np.zeros((n, 3))
         self.command_bar = np.zeros((n, 3))
         self.last_result = None
-        self._motion: tuple | None = None
+        #: The task reference being followed and the chain time it started at [s].
+        self._motion: tuple[TaskReference, float] | None = None
         self._cycle = 0
         self._cycle_times_s: list[float] = []
         self._task_cycles = 0
@@ -293,12 +357,18 @@ class Chain:
         return self.sim.dynamics.tilts_rad.copy() if self.sim is not None else \
             self.measured_tilts_rad.copy()
 
+    @property
+    def in_motion(self) -> bool:
+        """Whether a task reference is being followed (its duration has not passed)."""
+        return self._motion is not None
+
     def command_pose(self, goal: Goal, motion_time_s: float | None = None):
-        """Start moving to ``goal`` along a smooth task-space path.
+        """Start moving to ``goal`` along the path planner's task reference.
 
         The goal is resolved once from the current references to get its status and the
         path duration (largest tilt change over ``tilt_speed_deg_s``, at least 0.5 s);
-        the path itself is resolved at the task rate while the loop runs.
+        the reference (by default the minimum-jerk SE3 path from the current reference
+        pose) is resolved at the task rate while the loop runs.
 
         Args:
             goal: Position, pose or axis goal of the tool frame.
@@ -315,7 +385,7 @@ class Chain:
             largest = float(np.degrees(np.max(np.abs(tilts - self.reference_tilts_rad))))
             motion_time_s = max(0.5, largest / self.tilt_speed_deg_s)
         start = self.built.model.tip_pose(self.reference_tilts_rad)
-        self._motion = (goal, start, self.time_s, float(motion_time_s))
+        self._motion = (self.path_planner(start, goal, float(motion_time_s)), self.time_s)
         self.last_result = result
         return result
 
@@ -328,26 +398,15 @@ class Chain:
             return goal
         return dataclasses.replace(goal, stiffness_bar=tuple(float(v) for v in raised))
 
-    def _path_goal(self, goal: Goal, start: pin.SE3, s: float) -> Goal:
-        p0, p1 = start.translation, np.asarray(goal.position_m)
-        position = tuple(p0 + s * (p1 - p0))
-        if isinstance(goal, PoseGoal):
-            r0 = start.rotation
-            rotation = r0 @ pin.exp3(s * pin.log3(r0.T @ goal.rotation))
-            return dataclasses.replace(goal, position_m=position, rotation=rotation)
-        if isinstance(goal, AxisGoal):
-            a0 = start.rotation @ np.asarray(goal.tool_axis)
-            axis = tuple(_slerp_axis(a0, np.asarray(goal.axis), s))
-            return dataclasses.replace(goal, position_m=position, axis=axis)
-        return dataclasses.replace(goal, position_m=position)
-
     def _task_update(self) -> None:
         if self._motion is None:
             return
-        goal, start, t0, duration = self._motion
-        s = _min_jerk((self.time_s - t0) / duration)
-        target = goal if s >= 1.0 else self._path_goal(goal, start, s)
-        result = self.resolver.solve(target, initial_tilts_rad=self.reference_tilts_rad,
+        reference, t0 = self._motion
+        elapsed_s = self.time_s - t0
+        # Chain time is a float sum of periods: the end may be met only to rounding.
+        done = elapsed_s >= reference.duration_s - 1e-9
+        result = self.resolver.solve(reference(elapsed_s),
+                                     initial_tilts_rad=self.reference_tilts_rad,
                                      initial_stiffness_bar=self.stiffness_target_bar)
         tilts, stiffness = _targets(result)
         self.reference_tilts_rad = tilts
@@ -357,8 +416,8 @@ class Chain:
                 ramp = self.stiffness_ramp_s if big else self.task_every * self.control_period_s
                 ctrl.set_stiffness(float(stiffness[k]), ramp_s=ramp)
         self.stiffness_target_bar = stiffness
-        self._update_load_compensation(refresh=s >= 1.0 or self._task_cycles % 10 == 0)
-        if s >= 1.0:
+        self._update_load_compensation(refresh=done or self._task_cycles % 10 == 0)
+        if done:
             self.last_result = result
             self._motion = None
         self._task_cycles += 1
@@ -564,4 +623,5 @@ def _goal_dict(goal: Goal) -> dict:
     return out
 
 
-__all__ = ["Chain", "ChainRuntimeError", "GoalOutcome", "PositionGoal", "TimingStats"]
+__all__ = ["DEFAULT_PATH_PLANNER", "Chain", "ChainRuntimeError", "GoalOutcome", "PathPlanner",
+           "PositionGoal", "RuntimeOptions", "TaskReference", "TimingStats", "load_path_planner"]

@@ -10,7 +10,12 @@ import pytest
 from pneutrunk.cascade.config import ChainConfig
 from pneutrunk.cascade.goals import PoseGoal, PositionGoal
 from pneutrunk.cascade.runtime.run_log import read_run_log
-from pneutrunk.cascade.runtime.runtime import Chain, ChainRuntimeError
+from pneutrunk.cascade.runtime.runtime import (
+    Chain,
+    ChainRuntimeError,
+    RuntimeOptions,
+    load_path_planner,
+)
 from pneutrunk.modules.hardware.adapter import ModuleAdapter, ModuleReading
 from pneutrunk.modules.hardware.safety import FaultCode
 from pneutrunk.modules.hardware.sim import SimFaultInjection, SimulatedChain
@@ -174,3 +179,29 @@ def test_warns_when_a_base_module_cannot_be_made_stiff_enough() -> None:
     warnings = Chain(heavy).warnings
     assert warnings and warnings[0].startswith("module 1 needs P_agr")
     assert Chain(ChainConfig(name="light", module_count=2)).warnings == ()
+
+
+def test_move_to_follows_the_path_planner_it_is_given() -> None:
+    """The runtime follows any task reference; the default one is planners' minimum-jerk path."""
+    from pneutrunk.planners.path import MinimumJerkPath
+
+    seen = []
+
+    def planner(start, goal, duration_s):
+        path = MinimumJerkPath(start, goal, duration_s)
+        seen.append(path)
+        return path
+
+    with Chain(ChainConfig(name="c2", module_count=2),
+               options=RuntimeOptions(path_planner=planner)) as chain:
+        assert Chain(chain.config).path_planner is MinimumJerkPath   # the default, by name
+        chain.home()
+        outcome = chain.move_to(reachable_goal(chain))
+        assert not chain.in_motion
+    assert len(seen) == 1 and seen[0].goal.position_m == outcome.goal.position_m
+    assert outcome.status in ("reached", "clamped")
+
+
+def test_an_unknown_path_planner_is_reported() -> None:
+    with pytest.raises(ChainRuntimeError, match="path planner"):
+        load_path_planner("pneutrunk.planners.path:NoSuchPlanner")
