@@ -64,7 +64,7 @@ def run_experiment(args: argparse.Namespace) -> int:
         start = time.perf_counter()
         section = module.run(args.out, quick=args.quick, setup=setup, progress=progress)
         elapsed[name] = time.perf_counter() - start
-        checks[name] = module.check_targets(section)
+        checks[name] = module.evaluate_checks(section)
         done += weight
     bar.close()
     total_s = time.perf_counter() - start_all

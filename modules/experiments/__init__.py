@@ -2,7 +2,14 @@
 
 Each experiment module has ``run(out_dir, quick, setup, progress) -> dict`` (writes its
 Markdown/CSV table and PNG figure into ``out_dir`` and its section of
-``out_dir/summary.json``) and ``check_targets(section) -> dict[str, bool]``.
+``out_dir/summary.json``) and ``evaluate_checks(section) -> dict[str, bool]`` (each of its
+targets against the paper, by name, passed or not; not to be confused with the resolver's
+``check_targets``, which checks tilt and ``P_agr`` targets against the module limits).
+
+Every experiment runs through :class:`~pneutrunk.modules.experiments.closed_loop.ClosedLoop`,
+whose I/O timing is the one model of every run loop
+(:mod:`~pneutrunk.modules.hardware.output_latch`): a command written in control cycle ``k``
+reaches the regulators at the start of cycle ``k + 1``.
 """
 
 from __future__ import annotations

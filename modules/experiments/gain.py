@@ -101,7 +101,7 @@ def run(out_dir: Path, quick: bool = False, setup: Setup | None = None,
             setup, gain, case, warmup_s, hold_s, 60 + i, scaled(progress, i / total, 1 / total))
     rows = [[case, gain, r["overshoot_deg"], r["settling_s"], r["iae"]]
             for case, by_gain in section.items() for gain, r in by_gain.items()]
-    checks = check_targets(section)
+    checks = evaluate_checks(section)
     notes = [f"FF + I on the twin, P_agr {STIFFNESS_BAR:g} bar, true tilt; settling band 5 % "
              f"of the step, at least {MIN_BAND_DEG:g} deg; hold {hold_s:g} s. large_residual: "
              f"bellows free-length gain x {RESIDUAL_BELLOWS_SCALE:g} against the calibrated model.",
@@ -159,7 +159,7 @@ def better_constant(by_gain: dict[str, dict]) -> str:
     return min(("ki350", "ki75"), key=key)
 
 
-def check_targets(section: dict) -> dict[str, bool]:
+def evaluate_checks(section: dict) -> dict[str, bool]:
     """The issue's acceptance checks on a ``gain`` summary section.
 
     No worse: in each case the variable gain stays within the overshoot limit and is not

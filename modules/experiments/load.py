@@ -119,7 +119,7 @@ def _plot(path: Path, records: dict[tuple[str, float, float], LoopRecord]) -> No
     save_figure(fig, path)
 
 
-def check_targets(section: dict) -> dict[str, bool]:
+def evaluate_checks(section: dict) -> dict[str, bool]:
     """``mean_i_on_deg <= 0.3 mean_i_off_deg``."""
     return {"mean_i_on_le_0.3_i_off":
             bool(section["mean_i_on_deg"] <= 0.3 * section["mean_i_off_deg"])}

@@ -96,11 +96,11 @@ def _plot(path: Path, records: dict[str, LoopRecord]) -> None:
     save_figure(fig, path)
 
 
-def check_targets(section: dict) -> dict[str, bool]:
+def evaluate_checks(section: dict) -> dict[str, bool]:
     """The issue's acceptance checks on a ``sine`` summary section."""
     ffvi, pid = section["ffvi"], section["pid"]
     return {"ffvi_rms_le_half_pid": bool(ffvi["rms_deg"] <= 0.5 * pid["rms_deg"]),
             "ffvi_lag_le_0.2s": bool(abs(ffvi["lag_s"]) <= 0.2)}
 
 
-__all__ = ["check_targets", "reference", "run"]
+__all__ = ["evaluate_checks", "reference", "run"]

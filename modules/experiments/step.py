@@ -110,7 +110,7 @@ def _plot(path: Path, records: dict[str, LoopRecord]) -> None:
     save_figure(fig, path)
 
 
-def check_targets(section: dict) -> dict[str, bool]:
+def evaluate_checks(section: dict) -> dict[str, bool]:
     """The issue's acceptance checks on a ``step`` summary section."""
     ffvi, pid = section["ffvi"], section["pid"]
     faster = all(f["settling_s"] is not None and (p["settling_s"] is None

@@ -169,7 +169,7 @@ def _plot(path: Path, records: dict[tuple[str, str], LoopRecord]) -> None:
     save_figure(fig, path)
 
 
-def check_targets(section: dict) -> dict[str, bool]:
+def evaluate_checks(section: dict) -> dict[str, bool]:
     """The ramp at least halves the worst error of the sharp steps (per schedule)."""
     out = {}
     for key, sec in (("paper", section), ("twin_feasible", section.get("twin_feasible"))):
