@@ -18,7 +18,16 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from pneutrunk.modules.calibration.feedforward import FeedForwardModel, feedforward_records
+from pneutrunk.modules.calibration.feedforward import (
+    FeedForwardModel,
+    coefficient_at,
+    coefficient_slope,
+    feedforward_records,
+    model_pressure,
+    normalised_level,
+    surface_gradient,
+    surface_pressure,
+)
 
 
 @dataclass(frozen=True)
@@ -59,8 +68,7 @@ class StackedFeedForward:
     def pressures(self, tilts_rad: np.ndarray, p_agr_bar: np.ndarray) -> np.ndarray:
         """Bellows pressures ``(N, 3)`` [bar] at tilts ``(N, 2)`` [rad] and ``P_agr (N,)``."""
         out = np.empty((self.module_count, 3))
-        ff_evaluate(self.coefficients, self.centre_bar, self.half_span_bar,
-                    np.ascontiguousarray(tilts_rad, dtype=float),
+        ff_evaluate(self.records, np.ascontiguousarray(tilts_rad, dtype=float),
                     np.ascontiguousarray(p_agr_bar, dtype=float), False, out, self._dt, self._ds)
         return out
 
@@ -72,48 +80,63 @@ class StackedFeedForward:
             ``(pressures (N, 3), dP/dtilt (N, 3, 2), dP/dP_agr (N, 3))``, overwritten by the
             next call: copy what must outlive it.
         """
-        ff_evaluate(self.coefficients, self.centre_bar, self.half_span_bar, tilts_rad,
-                    p_agr_bar, True, self._p, self._dt, self._ds)
+        ff_evaluate(self.records, tilts_rad, p_agr_bar, True, self._p, self._dt, self._ds)
         return self._p, self._dt, self._ds
 
     def evaluate(self, tilts_rad: np.ndarray, p_agr_bar: np.ndarray) -> StackedPressures:
         """Pressures and their analytic derivatives at tilts ``(N, 2)`` and ``P_agr (N,)``."""
         n = self.module_count
         p, dt, ds = np.empty((n, 3)), np.empty((n, 3, 2)), np.empty((n, 3))
-        ff_evaluate(self.coefficients, self.centre_bar, self.half_span_bar,
-                    np.ascontiguousarray(tilts_rad, dtype=float),
+        ff_evaluate(self.records, np.ascontiguousarray(tilts_rad, dtype=float),
                     np.ascontiguousarray(p_agr_bar, dtype=float), True, p, dt, ds)
         return StackedPressures(p, dt, ds)
 
 
 _DEG = 180.0 / math.pi
 
+#: The fixed band of a resolver, per module: tilt limits [rad], the upper ``P_agr`` limit
+#: [bar] and the lowest and highest bellows pressures [bar].
+BAND_DTYPE = np.dtype([
+    ("tilt_lower_rad", np.float64, (2,)),
+    ("tilt_upper_rad", np.float64, (2,)),
+    ("stiffness_upper_bar", np.float64),
+    ("pressure_lower_bar", np.float64, (3,)),
+    ("pressure_upper_bar", np.float64, (3,)),
+], align=True)
+
+
+def band_records(tilt_lower_rad: np.ndarray, tilt_upper_rad: np.ndarray,
+                 stiffness_upper_bar: np.ndarray, pressure_lower_bar: np.ndarray,
+                 pressure_upper_bar: np.ndarray) -> np.ndarray:
+    """The :data:`BAND_DTYPE` records ``(N,)`` of a resolver's limits.
+
+    Args:
+        tilt_lower_rad: ``(N, 2)`` lower tilt limits [rad].
+        tilt_upper_rad: ``(N, 2)`` upper tilt limits [rad].
+        stiffness_upper_bar: ``(N,)`` upper ``P_agr`` limits [bar].
+        pressure_lower_bar: ``(N, 3)`` lowest bellows pressures [bar].
+        pressure_upper_bar: ``(N, 3)`` highest bellows pressures [bar].
+    """
+    out = np.zeros(len(stiffness_upper_bar), dtype=BAND_DTYPE)
+    out["tilt_lower_rad"] = tilt_lower_rad
+    out["tilt_upper_rad"] = tilt_upper_rad
+    out["stiffness_upper_bar"] = stiffness_upper_bar
+    out["pressure_lower_bar"] = pressure_lower_bar
+    out["pressure_upper_bar"] = pressure_upper_bar
+    return out
+
 
 # -- compiled kernels --
 
 
 @njit(cache=True)
-def _surface_row(coeffs, m, b, j, s, half, derivative):  # pragma: no cover - compiled
-    acc = 0.0
-    order = coeffs.shape[3]
-    if derivative:
-        for k in range(order - 1, 0, -1):
-            acc = acc * s + k * coeffs[m, b, j, k]
-        return acc / half
-    for k in range(order - 1, -1, -1):
-        acc = acc * s + coeffs[m, b, j, k]
-    return acc
-
-
-@njit(cache=True)
-def ff_evaluate(coeffs, centre, half, tilts, p_agr, with_derivatives, p_out, dt_out,
+def ff_evaluate(models, tilts, p_agr, with_derivatives, p_out, dt_out,
                 ds_out):  # pragma: no cover - compiled
-    """Pressures (and derivatives) of every module's feed-forward model.
+    """Pressures (and derivatives) of every module's feed-forward model (eq. 10).
 
     Args:
-        coeffs: ``(N, 3, 6, 8)`` model coefficients (powers of the normalised ``P_agr``).
-        centre: ``(N,)`` normalisation centres [bar].
-        half: ``(N,)`` normalisation half spans [bar].
+        models: ``(N,)`` :data:`~pneutrunk.modules.calibration.feedforward.FEEDFORWARD_DTYPE`
+            records.
         tilts: ``(N, 2)`` tilts ``(alpha_x, alpha_y)`` [rad].
         p_agr: ``(N,)`` aggregate pressures [bar].
         with_derivatives: Also fill ``dt_out`` and ``ds_out``.
@@ -121,61 +144,29 @@ def ff_evaluate(coeffs, centre, half, tilts, p_agr, with_derivatives, p_out, dt_
         dt_out: ``(N, 3, 2)`` ``dP/dalpha`` [bar/rad].
         ds_out: ``(N, 3)`` ``dP/dP_agr`` [1].
     """
-    n = tilts.shape[0]
-    for m in range(n):
+    for m in range(tilts.shape[0]):
+        model = models[m]
         ax = tilts[m, 0] * _DEG
         ay = tilts[m, 1] * _DEG
-        s = (p_agr[m] - centre[m]) / half[m]
+        s = normalised_level(model, p_agr[m])
         for b in range(3):
-            c0 = _surface_row(coeffs, m, b, 0, s, half[m], False)
-            c1 = _surface_row(coeffs, m, b, 1, s, half[m], False)
-            c2 = _surface_row(coeffs, m, b, 2, s, half[m], False)
-            c3 = _surface_row(coeffs, m, b, 3, s, half[m], False)
-            c4 = _surface_row(coeffs, m, b, 4, s, half[m], False)
-            c5 = _surface_row(coeffs, m, b, 5, s, half[m], False)
-            p_out[m, b] = c0 + c1 * ax + c2 * ay + c3 * ax * ax + c4 * ax * ay + c5 * ay * ay
+            c0 = coefficient_at(model, b, 0, s)
+            c1 = coefficient_at(model, b, 1, s)
+            c2 = coefficient_at(model, b, 2, s)
+            c3 = coefficient_at(model, b, 3, s)
+            c4 = coefficient_at(model, b, 4, s)
+            c5 = coefficient_at(model, b, 5, s)
+            p_out[m, b] = surface_pressure(c0, c1, c2, c3, c4, c5, ax, ay)
             if with_derivatives:
-                dt_out[m, b, 0] = (c1 + 2.0 * c3 * ax + c4 * ay) * _DEG
-                dt_out[m, b, 1] = (c2 + c4 * ax + 2.0 * c5 * ay) * _DEG
-                d = 0.0
-                basis = (1.0, ax, ay, ax * ax, ax * ay, ay * ay)
-                for j in range(6):
-                    d += _surface_row(coeffs, m, b, j, s, half[m], True) * basis[j]
-                ds_out[m, b] = d
-
-
-@njit(cache=True)
-def surface_table(coeffs, centre, half, p_agr_grid, out):  # pragma: no cover - compiled
-    """Surface coefficients of every module's model at each level of a grid.
-
-    Args:
-        coeffs: ``(N, 3, 6, 8)`` feed-forward coefficients (see :func:`ff_evaluate`).
-        centre: ``(N,)`` normalisation centres [bar].
-        half: ``(N,)`` normalisation half spans [bar].
-        p_agr_grid: ``(N, G)`` aggregate pressure levels [bar].
-        out: ``(N, G, 3, 6)`` the eq. 10 coefficients ``c0..c5`` per bellows.
-    """
-    for m in range(p_agr_grid.shape[0]):
-        for q in range(p_agr_grid.shape[1]):
-            s = (p_agr_grid[m, q] - centre[m]) / half[m]
-            for b in range(3):
-                for j in range(6):
-                    out[m, q, b, j] = _surface_row(coeffs, m, b, j, s, half[m], False)
-
-
-@njit(cache=True)
-def _pressure(coeffs, centre, half, m, b, tx, ty, p_agr):  # pragma: no cover - compiled
-    """Pressure of bellows ``b`` of module ``m`` (the arithmetic of :func:`ff_evaluate`)."""
-    ax = tx * _DEG
-    ay = ty * _DEG
-    s = (p_agr - centre[m]) / half[m]
-    c0 = _surface_row(coeffs, m, b, 0, s, half[m], False)
-    c1 = _surface_row(coeffs, m, b, 1, s, half[m], False)
-    c2 = _surface_row(coeffs, m, b, 2, s, half[m], False)
-    c3 = _surface_row(coeffs, m, b, 3, s, half[m], False)
-    c4 = _surface_row(coeffs, m, b, 4, s, half[m], False)
-    c5 = _surface_row(coeffs, m, b, 5, s, half[m], False)
-    return c0 + c1 * ax + c2 * ay + c3 * ax * ax + c4 * ax * ay + c5 * ay * ay
+                gx, gy = surface_gradient(c1, c2, c3, c4, c5, ax, ay)
+                dt_out[m, b, 0] = gx * _DEG
+                dt_out[m, b, 1] = gy * _DEG
+                # Eq. 10 is linear in its coefficients: dP/dP_agr is the slopes' surface.
+                ds_out[m, b] = surface_pressure(
+                    coefficient_slope(model, b, 0, s), coefficient_slope(model, b, 1, s),
+                    coefficient_slope(model, b, 2, s), coefficient_slope(model, b, 3, s),
+                    coefficient_slope(model, b, 4, s), coefficient_slope(model, b, 5, s),
+                    ax, ay)
 
 
 @njit(cache=True)
@@ -199,131 +190,95 @@ def nan_min(a, b):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def candidate(tilts, dq, tilt_lo, tilt_hi, s, ds, s_lo, s_hi, coeffs, centre, half, p_lo,
-              p_hi, tilts_out, s_out, viol):  # pragma: no cover - compiled
-    """A QP step clipped into the boxes, and its bellows band check, in one pass.
-
-    ``tilts_out = min(max(tilts + dq, tilt_lo), tilt_hi)``, ``s_out`` likewise in
-    ``[s_lo, s_hi]``; the feed-forward pressures there are checked against the band as
-    :func:`band_violation` does.
+def band_excess(models, band, m, tilt_x, tilt_y, stiffness, excess_out
+                ):  # pragma: no cover - compiled
+    """How far each bellows pressure of module ``m`` leaves its band (``<= 0`` inside) [bar].
 
     Args:
-        tilts: ``(N, 2)`` current tilts [rad].
-        dq: ``(N, 2)`` tilt step [rad].
-        tilt_lo: ``(N, 2)`` lower tilt limits [rad].
-        tilt_hi: ``(N, 2)`` upper tilt limits [rad].
-        s: ``(N,)`` current ``P_agr`` [bar].
-        ds: ``(N,)`` ``P_agr`` step [bar].
-        s_lo: ``(N,)`` lower ``P_agr`` bounds [bar].
-        s_hi: ``(N,)`` upper ``P_agr`` bounds [bar].
-        coeffs: ``(N, 3, 6, 8)`` feed-forward coefficients (see :func:`ff_evaluate`).
-        centre: ``(N,)`` normalisation centres [bar].
-        half: ``(N,)`` normalisation half spans [bar].
-        p_lo: ``(N, 3)`` lowest pressures [bar].
-        p_hi: ``(N, 3)`` highest pressures [bar].
-        tilts_out: ``(N, 2)`` the clipped tilts [rad].
-        s_out: ``(N,)`` the clipped ``P_agr`` [bar].
-        viol: ``(N, 3)`` excursions beyond the band (``<= 0`` inside) [bar].
+        models: ``(N,)`` feed-forward model records.
+        band: ``(N,)`` :data:`BAND_DTYPE` records.
+        m: Module index.
+        tilt_x: Tilt about x [rad].
+        tilt_y: Tilt about y [rad].
+        stiffness: ``P_agr`` [bar].
+        excess_out: ``(3,)`` (a row of an ``(N, 3)`` array) written [bar].
+
+    Returns:
+        The largest of the three.
+    """
+    worst = -math.inf
+    for b in range(3):
+        p = model_pressure(models[m], b, stiffness, tilt_x * _DEG, tilt_y * _DEG)
+        v = max(p - band[m].pressure_upper_bar[b], band[m].pressure_lower_bar[b] - p)
+        excess_out[b] = v
+        worst = max(worst, v)
+    return worst
+
+
+@njit(cache=True)
+def clip_into_band(models, band, stiffness_floor, tilts, stiffness,
+                   excess_out):  # pragma: no cover - compiled
+    """Clip tilts and ``P_agr`` into their boxes in place (as ``np.clip``), check the band.
+
+    The tilts go into the band's tilt limits, every ``P_agr`` into
+    ``[stiffness_floor, stiffness_upper_bar]``; then the feed-forward pressures there are
+    compared with the pressure band (:func:`band_excess`).
+
+    Args:
+        models: ``(N,)`` :data:`~pneutrunk.modules.calibration.feedforward.FEEDFORWARD_DTYPE`
+            records.
+        band: ``(N,)`` :data:`BAND_DTYPE` records.
+        stiffness_floor: ``(N,)`` lowest ``P_agr`` [bar] (range and load minimum).
+        tilts: ``(N, 2)`` tilts [rad], clipped in place.
+        stiffness: ``(N,)`` ``P_agr`` [bar], clipped in place.
+        excess_out: ``(N, 3)`` excursions beyond the band (``<= 0`` inside) [bar].
 
     Returns:
         The largest excursion.
     """
     worst = -math.inf
-    for k in range(s.shape[0]):
-        tx = nan_min(nan_max(tilts[k, 0] + dq[k, 0], tilt_lo[k, 0]), tilt_hi[k, 0])
-        ty = nan_min(nan_max(tilts[k, 1] + dq[k, 1], tilt_lo[k, 1]), tilt_hi[k, 1])
-        sk = nan_min(nan_max(s[k] + ds[k], s_lo[k]), s_hi[k])
-        tilts_out[k, 0] = tx
-        tilts_out[k, 1] = ty
-        s_out[k] = sk
-        for b in range(3):
-            p = _pressure(coeffs, centre, half, k, b, tx, ty, sk)
-            v = max(p - p_hi[k, b], p_lo[k, b] - p)
-            viol[k, b] = v
-            worst = max(worst, v)
+    for k in range(stiffness.shape[0]):
+        limits = band[k]
+        for a in range(2):
+            tilts[k, a] = nan_min(nan_max(tilts[k, a], limits.tilt_lower_rad[a]),
+                                  limits.tilt_upper_rad[a])
+        stiffness[k] = nan_min(nan_max(stiffness[k], stiffness_floor[k]),
+                               limits.stiffness_upper_bar)
+        worst = max(worst, band_excess(models, band, k, tilts[k, 0], tilts[k, 1], stiffness[k],
+                                       excess_out[k]))
     return worst
 
 
 @njit(cache=True)
-def clipped_start(tilts, s, tilt_lo, tilt_hi, s_lo, s_hi, coeffs, centre, half, p_lo, p_hi,
-                  tilts_out, s_out, bad_out):  # pragma: no cover - compiled
-    """A start clipped into the boxes (``np.clip``) and which modules leave the band there.
-
-    Args:
-        tilts: ``(N, 2)`` start tilts [rad].
-        s: ``(N,)`` start ``P_agr`` [bar].
-        tilt_lo: ``(N, 2)`` lower tilt limits [rad].
-        tilt_hi: ``(N, 2)`` upper tilt limits [rad].
-        s_lo: ``(N,)`` lower ``P_agr`` bounds [bar].
-        s_hi: ``(N,)`` upper ``P_agr`` bounds [bar].
-        coeffs: ``(N, 3, 6, 8)`` feed-forward coefficients (see :func:`ff_evaluate`).
-        centre: ``(N,)`` normalisation centres [bar].
-        half: ``(N,)`` normalisation half spans [bar].
-        p_lo: ``(N, 3)`` lowest pressures [bar].
-        p_hi: ``(N, 3)`` highest pressures [bar].
-        tilts_out: ``(N, 2)`` the clipped tilts [rad].
-        s_out: ``(N,)`` the clipped ``P_agr`` [bar].
-        bad_out: ``(N,)`` whether a bellows pressure of the module is outside the band.
-
-    Returns:
-        Whether any module is outside the band.
-    """
-    anybad = False
-    for k in range(s.shape[0]):
-        tx = nan_min(nan_max(tilts[k, 0], tilt_lo[k, 0]), tilt_hi[k, 0])
-        ty = nan_min(nan_max(tilts[k, 1], tilt_lo[k, 1]), tilt_hi[k, 1])
-        sk = nan_min(nan_max(s[k], s_lo[k]), s_hi[k])
-        tilts_out[k, 0] = tx
-        tilts_out[k, 1] = ty
-        s_out[k] = sk
-        bad = False
-        for b in range(3):
-            p = _pressure(coeffs, centre, half, k, b, tx, ty, sk)
-            if max(p - p_hi[k, b], p_lo[k, b] - p) > 0.0:
-                bad = True
-        bad_out[k] = bad
-        anybad = anybad or bad
-    return anybad
-
-
-@njit(cache=True)
-def toward_preference(tilts, stiffness, wanted, lo, hi, coeffs, centre, half, p_lo, p_hi,
+def toward_preference(models, band, tilts, stiffness, wanted, lowest, highest,
                       out):  # pragma: no cover - compiled
-    """Move every ``P_agr`` towards ``target`` as far as the bellows band allows.
+    """Move every ``P_agr`` towards its target as far as the bellows band allows.
 
-    The target is ``wanted`` clipped into ``[lo, hi]`` (as ``np.clip``). Per module (its
-    pressures depend on its own tilt and ``P_agr`` only) the largest fraction of the way in
-    ``1, 1/2, ..., 1/64`` whose pressures stay in the band; a module within ``1e-12`` bar of
-    its target, or with no such fraction, keeps its ``P_agr``.
+    The target is ``wanted`` clipped into ``[lowest, highest]`` (as ``np.clip``). Per module
+    (its pressures depend on its own tilt and ``P_agr`` only) the largest fraction of the way
+    in ``1, 1/2, ..., 1/64`` whose pressures stay in the band; a module within ``1e-12`` bar
+    of its target, or with no such fraction, keeps its ``P_agr``.
 
     Args:
+        models: ``(N,)`` feed-forward model records.
+        band: ``(N,)`` :data:`BAND_DTYPE` records.
         tilts: ``(N, 2)`` tilts [rad].
         stiffness: ``(N,)`` current ``P_agr`` [bar].
         wanted: ``(N,)`` wanted ``P_agr`` [bar].
-        lo: ``(N,)`` lowest target [bar].
-        hi: ``(N,)`` highest target [bar].
-        coeffs: ``(N, 3, 6, 8)`` feed-forward coefficients (see :func:`ff_evaluate`).
-        centre: ``(N,)`` normalisation centres [bar].
-        half: ``(N,)`` normalisation half spans [bar].
-        p_lo: ``(N, 3)`` lowest pressures [bar].
-        p_hi: ``(N, 3)`` highest pressures [bar].
+        lowest: ``(N,)`` lowest target [bar].
+        highest: ``(N,)`` highest target [bar].
         out: ``(N,)`` the moved ``P_agr`` [bar].
     """
+    excess = np.empty(3)
     for k in range(stiffness.shape[0]):
         out[k] = stiffness[k]
-        target = nan_min(nan_max(wanted[k], lo[k]), hi[k])
+        target = nan_min(nan_max(wanted[k], lowest[k]), highest[k])
         if not abs(target - stiffness[k]) > 1e-12:
             continue
         frac = 1.0
         for _ in range(7):
             trial = stiffness[k] + frac * (target - stiffness[k])
-            ok = True
-            for b in range(3):
-                p = _pressure(coeffs, centre, half, k, b, tilts[k, 0], tilts[k, 1], trial)
-                if not max(p - p_hi[k, b], p_lo[k, b] - p) <= 0.0:
-                    ok = False
-                    break
-            if ok:
+            if band_excess(models, band, k, tilts[k, 0], tilts[k, 1], trial, excess) <= 0.0:
                 out[k] = trial
                 break
             frac *= 0.5
