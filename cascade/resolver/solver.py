@@ -48,17 +48,25 @@ import numpy as np
 import pinocchio as pin
 
 from pneutrunk.cascade.errors import CascadeError
-from pneutrunk.cascade.goals import _POSITION_ROWS, ErrorTerm, Goal, GoalError, PositionGoal
+from pneutrunk.cascade.goals import ErrorTerm, Goal, GoalError
 from pneutrunk.cascade.model import BuiltChain
 from pneutrunk.cascade.resolver.damping import LevenbergMarquardt
 from pneutrunk.cascade.resolver.feedforward import (
     StackedFeedForward,
-    candidate,
-    clipped_start,
+    band_records,
+    clip_into_band,
     toward_preference,
 )
 from pneutrunk.cascade.resolver.load import LoadRule, load_floor
-from pneutrunk.cascade.resolver.qp import QPSettings, ResolverQP, fill_bounds, prepare_step
+from pneutrunk.cascade.resolver.qp import (
+    CostWeights,
+    GoalLinearisation,
+    QPSettings,
+    QPSolution,
+    ResolverQP,
+    StepLimits,
+    StepStart,
+)
 from pneutrunk.cascade.resolver.result import STATUSES, ModuleTarget, ResolverResult, Status
 
 __all__ = ["STATUSES", "InfeasibleStartError", "ModuleTarget", "Resolver", "ResolverResult",
@@ -68,6 +76,8 @@ _STIFFNESS_TOL_BAR = 1e-3
 # The load minimum is re-evaluated (and ratchets) at every iterate, so P_agr trails it by
 # one step; the final settle closes the gap where the bellows band allows.
 _LOAD_TOL_BAR = 1e-3
+# Re-solves of a step's QP with tightened pressure rows before the step is halved instead.
+_TIGHTENINGS = 3
 
 
 class InfeasibleStartError(CascadeError):
@@ -81,29 +91,47 @@ class _Iterate:
 
 
 @dataclass
-class _Trial:
-    """An accepted step, kept until the next iteration has judged it."""
+class _TakenStep:
+    """A step taken, kept until the next iteration has judged it (kept or undone)."""
 
     start: _Iterate
     merit: float
-    predicted: float
+    predicted_decrease: float
     term: ErrorTerm
-    weights: np.ndarray
-    werr: np.ndarray
+    row_weights: np.ndarray
+    weighted_error: np.ndarray
     q: np.ndarray
     pose: pin.SE3
-    restoring: bool
+    restores_load: bool
 
 
 @dataclass
-class _Best:
+class _LocalMinimum:
     """The best local minimum seen before a restart."""
 
     merit: float
     iterate: _Iterate
-    pos_err: float
-    ori_err: float | None
-    s_lo: np.ndarray
+    position_error_m: float
+    orientation_error_rad: float | None
+    stiffness_floor_bar: np.ndarray
+
+
+@dataclass
+class _Outcome:
+    """What :meth:`Resolver.solve` hands to :meth:`Resolver._result`."""
+
+    goal: Goal
+    iterate: _Iterate
+    preferred_stiffness_bar: np.ndarray
+    position_error_m: float
+    orientation_error_rad: float | None
+    met: bool
+    iterations: int
+    qp_solves: int
+    unconstrained_steps: int
+    qp_failures: int
+    started_s: float
+    min_stiffness_bar: np.ndarray | None
 
 
 class Resolver:
@@ -130,18 +158,20 @@ class Resolver:
         self.qp = ResolverQP(n, qp_settings or QPSettings())
         self._tilt_lo = chain.tilt_limits_rad[:, :, 0].copy()
         self._tilt_hi = chain.tilt_limits_rad[:, :, 1].copy()
-        self._tilt_lo_flat = self._tilt_lo.reshape(-1)
-        self._tilt_hi_flat = self._tilt_hi.reshape(-1)
         self._s_lo = chain.p_agr_range_bar[:, 0].copy()
         self._s_hi = chain.p_agr_range_bar[:, 1].copy()
         max_bar = np.array([min(lim.pressure_max_bar, p.pressure_max_bar)
                             for p in chain.profiles])
         self._p_lo = np.full((n, 3), lim.pressure_min_bar)
         self._p_hi = np.repeat(max_bar[:, None], 3, axis=1)
-        self._p_lo_flat = self._p_lo.reshape(-1)
-        self._p_hi_flat = self._p_hi.reshape(-1)
-        self._step_tilt = math.radians(lim.max_step_tilt_deg)
-        self._step_s = lim.max_step_stiffness_bar
+        self._limits = StepLimits(
+            tilt_lower_rad=self._tilt_lo, tilt_upper_rad=self._tilt_hi,
+            max_tilt_step_rad=math.radians(lim.max_step_tilt_deg),
+            stiffness_upper_bar=self._s_hi,
+            max_stiffness_step_bar=float(lim.max_step_stiffness_bar),
+            pressure_lower_bar=self._p_lo, pressure_upper_bar=self._p_hi)
+        self._band = band_records(self._tilt_lo, self._tilt_hi, self._s_hi, self._p_lo,
+                                  self._p_hi)
         w = cfg.weights
         self._w_pos, self._w_ori = w.position_per_m, w.orientation_per_rad
         self._w_post2 = w.posture_per_rad ** 2
@@ -154,13 +184,9 @@ class Resolver:
         self._restart_below_m = cfg.restart_below_mm * 1e-3
         self._restart_below_rad = math.radians(cfg.restart_below_deg)
         self._frame_cache: dict[str, int] = {}
-        self._eye = np.eye(2 * n)
-        # Linearisation buffers of a step (rewritten by every step).
-        self._p_now = np.empty((n, 3))
-        self._dp_dtilt = np.empty((n, 3, 2))
-        self._dp_ds = np.empty((n, 3))
-        self._margin = np.empty(3 * n)
-        self._viol = np.empty((n, 3))
+        # Buffers of a step (rewritten by every step).
+        self._margin = np.empty((n, 3))
+        self._violation = np.empty((n, 3))
 
     # -- limits (read-only views) -------------------------------------------------------------
     @property
@@ -210,29 +236,33 @@ class Resolver:
         grid = self.load.grid_bar
         out = np.empty(self.module_count)
         for k in range(self.module_count):
-            cand = np.r_[wanted[k], grid[k]]
-            t = np.repeat(tilts[k:k + 1], cand.size, axis=0)
-            ff = StackedFeedForward([self.chain.feedforward[k]] * cand.size)
-            p = ff.pressures(t, cand)
+            levels = np.r_[wanted[k], grid[k]]
+            t = np.repeat(tilts[k:k + 1], levels.size, axis=0)
+            ff = StackedFeedForward([self.chain.feedforward[k]] * levels.size)
+            p = ff.pressures(t, levels)
             ok = np.all((p >= self._p_lo[k]) & (p <= self._p_hi[k]), axis=1)
             if not ok.any():
                 return None
-            cand = cand[ok]
-            out[k] = cand[np.argmin(np.abs(cand - wanted[k]))]
+            levels = levels[ok]
+            out[k] = levels[np.argmin(np.abs(levels - wanted[k]))]
         return out
+
+    def _clip_start(self, tilts: np.ndarray, stiffness: np.ndarray
+                    ) -> tuple[_Iterate, np.ndarray | None]:
+        """The start clipped into the boxes, and which modules leave the band (None: none)."""
+        clipped = _Iterate(np.array(tilts, dtype=float), np.array(stiffness, dtype=float))
+        excess = np.empty((self.module_count, 3))
+        if clip_into_band(self.ff.records, self._band, self._s_lo, clipped.tilts,
+                          clipped.stiffness, excess) > 0.0:
+            return clipped, np.any(excess > 0.0, axis=1)
+        return clipped, None
 
     def _start(self, tilts: np.ndarray, stiffness: np.ndarray) -> _Iterate:
         """Clip the start into the boxes and make its pressures feasible."""
-        n, ff = self.module_count, self.ff
-        clipped, s_clipped, bad = np.empty((n, 2)), np.empty(n), np.empty(n, dtype=np.bool_)
-        # The common case (a feasible start) in one compiled pass.
-        if not clipped_start(np.ascontiguousarray(tilts, dtype=float),
-                             np.ascontiguousarray(stiffness, dtype=float), self._tilt_lo,
-                             self._tilt_hi, self._s_lo, self._s_hi, ff.coefficients,
-                             ff.centre_bar, ff.half_span_bar, self._p_lo, self._p_hi, clipped,
-                             s_clipped, bad):
-            return _Iterate(clipped, s_clipped)
-        tilts, stiffness = clipped, s_clipped
+        clipped, bad = self._clip_start(tilts, stiffness)
+        if bad is None:         # the common case: a feasible start
+            return clipped
+        tilts, stiffness = clipped.tilts, clipped.stiffness
         for _ in range(40):
             if not bad.any():
                 return _Iterate(tilts, stiffness)
@@ -263,9 +293,20 @@ class Resolver:
             raise GoalError(f"stiffness_bar needs {self.module_count} values, got {s.size}")
         return s
 
-    def _merit(self, werr: np.ndarray, tilts: np.ndarray) -> float:
+    def _merit(self, weighted_error: np.ndarray, tilts: np.ndarray) -> float:
         t = tilts.reshape(-1)
-        return float(werr @ werr + self._w_post2 * (t @ t))
+        return float(weighted_error @ weighted_error + self._w_post2 * (t @ t))
+
+    def _stiffness_floor(self, minimum: np.ndarray, floor: np.ndarray,
+                         stiffness: np.ndarray) -> tuple[np.ndarray, bool]:
+        """The ``P_agr`` floor ``max(floor, min(minimum, upper limit))`` and whether it holds.
+
+        Returns:
+            A new ``(N,)`` floor [bar] and whether every ``P_agr`` is on or above it.
+        """
+        new_floor = np.empty(self.module_count)
+        held = load_floor(minimum, floor, self._s_hi, stiffness, _LOAD_TOL_BAR, new_floor)
+        return new_floor, held
 
     def _toward_preference(self, tilts: np.ndarray, stiffness: np.ndarray, wanted: np.ndarray,
                            lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -275,10 +316,21 @@ class Resolver:
         fraction of the way in ``1, 1/2, ..., 1/64`` whose pressures stay in the band.
         """
         out = np.empty(self.module_count)
-        ff = self.ff
-        toward_preference(tilts, stiffness, wanted, lo, hi, ff.coefficients, ff.centre_bar,
-                          ff.half_span_bar, self._p_lo, self._p_hi, out)
+        toward_preference(self.ff.records, self._band, tilts, stiffness, wanted, lo, hi, out)
         return out
+
+    def _clip_step(self, iterate: _Iterate, step: QPSolution, stiffness_floor: np.ndarray,
+                   proposal: _Iterate) -> float:
+        """``iterate`` plus the QP's step, clipped into the boxes, into ``proposal``.
+
+        Returns:
+            The largest excursion of a bellows pressure beyond its band there [bar]
+            (``<= 0``: inside); each one is left in ``self._violation``.
+        """
+        np.add(iterate.tilts, step.dq, out=proposal.tilts)
+        np.add(iterate.stiffness, step.ds, out=proposal.stiffness)
+        return clip_into_band(self.ff.records, self._band, stiffness_floor, proposal.tilts,
+                              proposal.stiffness, self._violation)
 
     # -- the solve ----------------------------------------------------------------------------
     def solve(self, goal: Goal, initial_tilts_rad: np.ndarray | None = None,
@@ -299,47 +351,48 @@ class Resolver:
         Raises:
             GoalError: If the goal or the start has the wrong size or is not finite.
         """
-        t_start = time.perf_counter()
+        started_s = time.perf_counter()
         n = self.module_count
         frame = self._frame(goal.frame)
-        pref = self._preferred_stiffness(goal)
+        preferred = self._preferred_stiffness(goal)
         tilts0 = np.zeros((n, 2)) if initial_tilts_rad is None else \
             np.array(initial_tilts_rad, dtype=float).reshape(-1)
-        s0 = pref.copy() if initial_stiffness_bar is None else \
+        s0 = preferred.copy() if initial_stiffness_bar is None else \
             np.array(initial_stiffness_bar, dtype=float).reshape(-1)
         if tilts0.size != 2 * n or s0.size != n or not (np.all(np.isfinite(tilts0))
                                                         and np.all(np.isfinite(s0))):
             raise GoalError(f"initial tilts need {2 * n} and stiffness {n} finite values")
-        it = self._start(tilts0.reshape(n, 2), s0)
-        pref_in_range = np.clip(pref, self._s_lo, self._s_hi)
+        current = self._start(tilts0.reshape(n, 2), s0)
+        preferred_in_range = np.clip(preferred, self._s_lo, self._s_hi)
 
         self.qp.reset_warm_start()
         solves0, failures, iterations, stalls, restarts = self.qp.solves, 0, 0, 0, 0
         shortcuts0 = self.qp.unconstrained_steps
-        lm = LevenbergMarquardt(self._damping)
-        prev: _Trial | None = None
-        best: _Best | None = None
+        damping = LevenbergMarquardt(self._damping)
+        taken: _TakenStep | None = None
+        best: _LocalMinimum | None = None
         run_best = math.inf
-        s_floor = self._s_lo
-        weights = self._weights(goal, _POSITION_ROWS[:3] if isinstance(goal, PositionGoal)
-                                else _POSITION_ROWS)
+        stiffness_floor = self._s_lo
+        goal_weights: np.ndarray | None = None
         max_iter = self.settings.max_iterations
         while True:
-            q, pose, jac6 = self._kinematics(it.tilts, frame)
+            q, pose, jac6 = self._kinematics(current.tilts, frame)
             term = goal.error_term(pose, jac6)
-            w = weights if term.error.size == weights.size else self._weights(
-                goal, term.row_is_position)
-            werr = w * term.error
-            merit = self._merit(werr, it.tilts)
-            if prev is not None:
-                if merit > prev.merit and not prev.restoring:
+            if goal_weights is None or goal_weights.size != term.error.size:
+                goal_weights = self._weights(goal, term.row_is_position)
+            row_weights = goal_weights
+            weighted_error = row_weights * term.error
+            merit = self._merit(weighted_error, current.tilts)
+            if taken is not None:
+                if merit > taken.merit and not taken.restores_load:
                     # The step made things worse: go back and damp harder (Levenberg-Marquardt).
-                    lm.reject()
-                    it, merit, term, w, werr, q, pose = (prev.start, prev.merit, prev.term,
-                                                         prev.weights, prev.werr, prev.q,
-                                                         prev.pose)
+                    damping.reject()
+                    current, merit, term, q, pose = (taken.start, taken.merit, taken.term,
+                                                     taken.q, taken.pose)
+                    row_weights, weighted_error = taken.row_weights, taken.weighted_error
                 else:
-                    lm.accept((prev.merit - merit) / max(prev.predicted, 1e-300))
+                    damping.accept((taken.merit - merit)
+                                   / max(taken.predicted_decrease, 1e-300))
             # Progress test over accepted and rejected steps alike.
             if merit < run_best * (1.0 - 1e-6):
                 run_best, stalls = merit, 0
@@ -347,144 +400,156 @@ class Resolver:
                 stalls += 1
             # The load minimum only ratchets up within a run: the problem stops changing
             # once the load is carried, and the final P_agr covers the final tilts' minimum.
-            s_lo = np.empty(n)      # a new array: _Best and the next floor keep this one
-            minimum = self.load.minimum_bar(it.tilts, q)
-            last_minimum = (it.tilts, minimum)   # the result reuses it at the same tilts
-            load_ok = load_floor(minimum, s_floor, self._s_hi, it.stiffness, _LOAD_TOL_BAR,
-                                 s_lo)
-            s_floor = s_lo
+            # (A new floor array each time: _LocalMinimum keeps the one it saw.)
+            minimum = self.load.minimum_bar(current.tilts, q)
+            last_minimum = (current.tilts, minimum)   # the result reuses it at the same tilts
+            stiffness_floor, load_ok = self._stiffness_floor(minimum, stiffness_floor,
+                                                             current.stiffness)
             pos_err, ori_err = term.position_error_m, term.orientation_error_rad
             met = pos_err <= self._tol_pos and (ori_err is None or ori_err <= self._tol_ori)
-            stuck = (load_ok and stalls >= 4) or lm.exhausted
+            stuck = (load_ok and stalls >= 4) or damping.exhausted
             if (load_ok and met) or iterations >= max_iter or stuck:
                 near = (pos_err <= self._restart_below_m and (
                     ori_err is None or ori_err <= self._restart_below_rad)) or (
-                    best is not None and best.pos_err <= self._restart_below_m and (
-                        best.ori_err is None or best.ori_err <= self._restart_below_rad))
+                    best is not None and best.position_error_m <= self._restart_below_m and (
+                        best.orientation_error_rad is None
+                        or best.orientation_error_rad <= self._restart_below_rad))
                 if met or not stuck or restarts >= self.settings.restarts or not near:
                     break
                 # A local minimum short of the goal (typically a singular configuration of
                 # the chain): remember it and restart from a deterministic perturbation.
                 if best is None or merit < best.merit:
-                    best = _Best(merit, _Iterate(it.tilts.copy(), it.stiffness.copy()),
-                                 pos_err, ori_err, s_lo)
+                    best = _LocalMinimum(merit, _Iterate(current.tilts.copy(),
+                                                         current.stiffness.copy()),
+                                         pos_err, ori_err, stiffness_floor)
                 restarts += 1
-                # Restart from a deterministic random point of the tilt box (kicks around
-                # the minimum fall back into it): the inner part, the whole, a corner.
-                u = np.random.default_rng(restarts).uniform(-1.0, 1.0, it.tilts.shape)
-                mid, half = 0.5 * (self._tilt_hi + self._tilt_lo), 0.5 * (self._tilt_hi -
-                                                                         self._tilt_lo)
-                if restarts % 3 == 0:       # a corner of the box: limit-bound solutions
-                    u, spread = np.sign(u), 0.9
-                else:
-                    spread = self._restart_spread if restarts % 3 == 1 else 1.0
-                it = self._start(mid + spread * half * u, it.stiffness)
-                lm, prev, stalls, run_best = LevenbergMarquardt(self._damping), None, 0, math.inf
-                s_floor = self._s_lo
+                current = self._restart_point(restarts, current.stiffness)
+                damping, taken, stalls = LevenbergMarquardt(self._damping), None, 0
+                run_best = math.inf
+                stiffness_floor = self._s_lo
                 continue
             iterations += 1
-            if lm.mu is None:
-                lm.start(term.jacobian * w[:, None])
-            step = self._step(it, term, w, werr, s_lo, lm.mu)
+            if damping.mu is None:
+                damping.start(term.jacobian * row_weights[:, None])
+            step = self._step(current, GoalLinearisation(
+                np.ascontiguousarray(term.jacobian), row_weights, term.error),
+                stiffness_floor, damping.mu)
             if step is None:
                 failures += 1
-                lm.reject()
-                prev = None
+                damping.reject()
+                taken = None
                 continue
-            cand, predicted = step
-            cand.stiffness = self._toward_preference(cand.tilts, cand.stiffness,
-                                                     pref_in_range, s_lo, self._s_hi)
+            proposal, predicted = step
+            proposal.stiffness = self._toward_preference(
+                proposal.tilts, proposal.stiffness, preferred_in_range, stiffness_floor,
+                self._s_hi)
             # A step that raised P_agr to the load minimum restores feasibility: the bellows
             # band at the higher P_agr may force tilts away from the goal, so it is not
             # judged by the merit.
-            prev = _Trial(it, merit, predicted, term, w, werr, q, pose.copy(), not load_ok)
-            it = cand
+            taken = _TakenStep(current, merit, predicted, term, row_weights, weighted_error, q,
+                               pose.copy(), not load_ok)
+            current = proposal
         if not met and best is not None and best.merit < merit:
-            it, pos_err, ori_err, s_lo = best.iterate, best.pos_err, best.ori_err, best.s_lo
+            current, pos_err, ori_err = best.iterate, best.position_error_m, \
+                best.orientation_error_rad
+            stiffness_floor = best.stiffness_floor_bar
         # The goal is as good as it gets: settle every P_agr as close to its request as the
         # band allows at the final tilts (the goal does not depend on P_agr).
-        it.stiffness = self._toward_preference(it.tilts, it.stiffness, pref_in_range, s_lo,
-                                               self._s_hi)
-        return self._result(goal, it, pref, pos_err, ori_err, met, iterations,
-                            (self.qp.solves - solves0,
-                             self.qp.unconstrained_steps - shortcuts0), failures, t_start,
-                            last_minimum[1] if last_minimum[0] is it.tilts else None)
+        current.stiffness = self._toward_preference(current.tilts, current.stiffness,
+                                                    preferred_in_range, stiffness_floor,
+                                                    self._s_hi)
+        return self._result(_Outcome(
+            goal, current, preferred, pos_err, ori_err, met, iterations,
+            self.qp.solves - solves0, self.qp.unconstrained_steps - shortcuts0, failures,
+            started_s, last_minimum[1] if last_minimum[0] is current.tilts else None))
 
-    def _step(self, it: _Iterate, term: ErrorTerm, w: np.ndarray, werr: np.ndarray,
-              s_lo: np.ndarray, mu: float) -> tuple[_Iterate, float] | None:
-        """One QP step from feasible ``it``.
+    def _restart_point(self, restarts: int, stiffness: np.ndarray) -> _Iterate:
+        """A deterministic random start in the tilt box for restart number ``restarts``.
+
+        Kicks around the minimum fall back into it, so the start is drawn from the inner
+        part of the box, the whole box or a corner (for limit-bound solutions), in turn.
+        """
+        u = np.random.default_rng(restarts).uniform(-1.0, 1.0, self._tilt_lo.shape)
+        mid = 0.5 * (self._tilt_hi + self._tilt_lo)
+        half = 0.5 * (self._tilt_hi - self._tilt_lo)
+        if restarts % 3 == 0:
+            u, spread = np.sign(u), 0.9
+        else:
+            spread = self._restart_spread if restarts % 3 == 1 else 1.0
+        return self._start(mid + spread * half * u, stiffness)
+
+    def _step(self, iterate: _Iterate, goal: GoalLinearisation, stiffness_floor: np.ndarray,
+              mu: float) -> tuple[_Iterate, float] | None:
+        """One QP step from feasible ``iterate``.
+
+        Args:
+            iterate: The feasible start.
+            goal: The goal error linearised there.
+            stiffness_floor: ``(N,)`` lowest ``P_agr`` allowed [bar].
+            mu: Levenberg-Marquardt damping.
 
         Returns:
             The next feasible iterate and the merit decrease the linear model predicts for
             it, or ``None`` if the QP was not solved.
         """
-        n, nt, qp, ff = self.module_count, 2 * self.module_count, self.qp, self.ff
-        t = it.tilts.reshape(-1)
-        p_now, margin = self._p_now, self._margin
+        n, qp = self.module_count, self.qp
+        margin = self._margin
         margin[:] = 0.0
-        # Linearise the model, build the cost, the pressure rows and the bounds in one call.
-        add = prepare_step(ff.coefficients, ff.centre_bar, ff.half_span_bar, it.tilts,
-                           it.stiffness, np.ascontiguousarray(term.jacobian), w, term.error, mu,
-                           self._reg, self._w_post2, self._c_s, qp._px, qp._p_dense, qp.g,
-                           qp._ax, p_now, self._dp_dtilt, self._dp_ds, self._tilt_lo_flat,
-                           self._tilt_hi_flat, self._step_tilt, s_lo, self._s_hi, self._step_s,
-                           self._p_lo_flat, self._p_hi_flat, margin, qp.l, qp.u)
-        qp.cost_and_rows_written()
-        g_t = qp.g[:nt].copy()
-        p_now = p_now.reshape(-1)
-        viol = self._viol
-        cand = None
-        for attempt in range(4):
-            if attempt:
-                fill_bounds(t, it.stiffness, self._tilt_lo_flat, self._tilt_hi_flat,
-                            self._step_tilt, s_lo, self._s_hi, self._step_s, p_now,
-                            self._p_lo_flat, self._p_hi_flat, margin, qp.l, qp.u)
-            sol = qp.solve()
-            if not sol.ok:
+        pressures, dp_dtilt, dp_dstiffness = self.ff.linearise(iterate.tilts, iterate.stiffness)
+        start = StepStart(iterate.tilts, iterate.stiffness, stiffness_floor, pressures,
+                          dp_dtilt, dp_dstiffness, margin)
+        added = qp.linearise_and_fill(goal, CostWeights(mu, self._reg, self._w_post2,
+                                                        self._c_s), start, self._limits)
+        tilt_gradient = qp.tilt_gradient()
+        violation = self._violation
+        proposal = _Iterate(np.empty((n, 2)), np.empty(n))
+        for tightenings in range(_TIGHTENINGS + 1):
+            if tightenings:
+                qp.refill_bounds(start, self._limits)
+            solution = qp.solve()
+            if not solution.ok:
                 return None
-            cand = _Iterate(np.empty((n, 2)), np.empty(n))
             # Clip into the boxes and check every pressure against the model in one pass.
-            if candidate(it.tilts, sol.dq, self._tilt_lo, self._tilt_hi, it.stiffness,
-                         sol.ds, s_lo, self._s_hi, ff.coefficients, ff.centre_bar,
-                         ff.half_span_bar, self._p_lo, self._p_hi, cand.tilts,
-                         cand.stiffness, viol) <= 0.0:
+            if self._clip_step(iterate, solution, stiffness_floor, proposal) <= 0.0:
                 break
-            if attempt < 3:
+            if tightenings < _TIGHTENINGS:
                 # The linearisation let these pressures slip out: tighten their rows.
-                margin += np.where(viol > 0.0, viol * 1.5 + 1e-6, 0.0).reshape(-1)
+                margin += np.where(violation > 0.0, violation * 1.5 + 1e-6, 0.0)
             else:
-                cand = self._backtrack(it, cand)
-        dq = (cand.tilts - it.tilts).reshape(-1)
+                proposal = self._backtrack(iterate, proposal)
+        dq = (proposal.tilts - iterate.tilts).reshape(-1)
         # Merit decrease the undamped Gauss-Newton model predicts for the taken step
         # (the tilt block minus the damping and regularisation is J_w^T J_w + w_post^2 I).
-        h_gn = qp.tilt_block()
-        predicted = -float(2.0 * g_t @ dq + dq @ h_gn @ dq - (add - self._w_post2) * (dq @ dq))
-        return cand, predicted
+        tilt_block = qp.tilt_block()
+        predicted = -float(2.0 * tilt_gradient @ dq + dq @ tilt_block @ dq
+                           - (added - self._w_post2) * (dq @ dq))
+        return proposal, predicted
 
-    def _backtrack(self, it: _Iterate, cand: _Iterate) -> _Iterate:
-        """Halve the step from feasible ``it`` towards ``cand`` until feasible."""
+    def _backtrack(self, iterate: _Iterate, proposal: _Iterate) -> _Iterate:
+        """Halve the step from feasible ``iterate`` towards ``proposal`` until feasible."""
         alpha = 0.5
         for _ in range(30):
-            trial = _Iterate(it.tilts + alpha * (cand.tilts - it.tilts),
-                             it.stiffness + alpha * (cand.stiffness - it.stiffness))
-            viol = self._pressure_violation(self.ff.pressures(trial.tilts, trial.stiffness))
-            if np.all(viol <= 0.0):
+            trial = _Iterate(iterate.tilts + alpha * (proposal.tilts - iterate.tilts),
+                             iterate.stiffness + alpha * (proposal.stiffness
+                                                          - iterate.stiffness))
+            violation = self._pressure_violation(self.ff.pressures(trial.tilts,
+                                                                   trial.stiffness))
+            if np.all(violation <= 0.0):
                 return trial
             alpha *= 0.5
-        return _Iterate(it.tilts.copy(), it.stiffness.copy())
+        return _Iterate(iterate.tilts.copy(), iterate.stiffness.copy())
 
-    def _result(self, goal: Goal, it: _Iterate, pref: np.ndarray, pos_err: float,
-                ori_err: float | None, met: bool, iterations: int, solves: tuple[int, int],
-                failures: int, t_start: float,
-                s_min: np.ndarray | None = None) -> ResolverResult:
+    def _result(self, outcome: _Outcome) -> ResolverResult:
+        it = outcome.iterate
         q = self.chain.model.tilts_to_q(it.tilts)
         pressures = self.ff.pressures(it.tilts, it.stiffness)
+        s_min = outcome.min_stiffness_bar
         if s_min is None:   # not already evaluated at these tilts by the last iterate
             s_min = self.load.minimum_bar(it.tilts, q)
         pin.framesForwardKinematics(self._model, self._data, q)
-        pose = self._data.oMf[self._frame(goal.frame)]
-        clamped = np.abs(it.stiffness - pref) > _STIFFNESS_TOL_BAR
-        if not met:
+        pose = self._data.oMf[self._frame(outcome.goal.frame)]
+        clamped = np.abs(it.stiffness - outcome.preferred_stiffness_bar) > _STIFFNESS_TOL_BAR
+        if not outcome.met:
             status: Status = "unreachable"
         elif np.any(clamped):
             status = "clamped"
@@ -493,9 +558,11 @@ class Resolver:
         return ResolverResult(status=status, tilts_rad=it.tilts.copy(),
                               stiffness_bar=it.stiffness.copy(), pressures_bar=pressures,
                               min_stiffness_bar=s_min, stiffness_clamped=clamped,
-                              position_error_m=float(pos_err), orientation_error_rad=ori_err,
+                              position_error_m=float(outcome.position_error_m),
+                              orientation_error_rad=outcome.orientation_error_rad,
                               tip_position_m=pose.translation.copy(),
-                              tip_rotation=pose.rotation.copy(), iterations=iterations,
-                              qp_solves=solves[0], unconstrained_steps=solves[1],
-                              qp_failures=failures,
-                              solve_time_s=time.perf_counter() - t_start)
+                              tip_rotation=pose.rotation.copy(),
+                              iterations=outcome.iterations, qp_solves=outcome.qp_solves,
+                              unconstrained_steps=outcome.unconstrained_steps,
+                              qp_failures=outcome.qp_failures,
+                              solve_time_s=time.perf_counter() - outcome.started_s)

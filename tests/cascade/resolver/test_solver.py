@@ -101,11 +101,13 @@ def test_qp_solves_a_box_constrained_least_squares_problem(shortcut):
     hess = np.array([[2.0, 0.5], [0.5, 1.0]])
     qp.set_cost(hess, 1.0, np.array([-2.0, -1.0]))
     qp.set_pressure_rows(np.zeros((1, 3, 2)), np.zeros((1, 3)))
-    qp.l[:], qp.u[:] = -10.0, 10.0
+    lower, upper = np.full(6, -10.0), np.full(6, 10.0)
+    qp.set_bounds(lower, upper)
     free = qp.solve()
     assert free.ok and free.dq.ravel() == pytest.approx(np.linalg.solve(hess, [2.0, 1.0]),
                                                         abs=1e-5)
-    qp.u[0] = 0.2                       # bound alpha_x's step
+    upper[0] = 0.2                      # bound alpha_x's step
+    qp.set_bounds(lower, upper)
     bound = qp.solve()
     assert bound.dq[0, 0] == pytest.approx(0.2, abs=1e-5)
     assert bound.dq[0, 1] == pytest.approx((1.0 - 0.5 * 0.2) / 1.0, abs=1e-5)
@@ -119,11 +121,12 @@ def test_refinement_rejects_a_degenerate_active_set():
     qp = ResolverQP(1)
     qp.set_cost(np.eye(2), 1.0, np.array([-1.0, 0.0]))
     qp.set_pressure_rows(np.array([[[1.0, 0.0], [1.0, 0.0], [0.0, 1.0]]]), np.zeros((1, 3)))
-    qp.l[:], qp.u[:] = -10.0, 10.0
-    qp.u[3:5] = 0.5                          # both rows say alpha_x step <= 0.5
+    upper = np.full(6, 10.0)
+    upper[3:5] = 0.5                         # both rows say alpha_x step <= 0.5
+    qp.set_bounds(-10.0, upper)
     y = np.zeros(6)
     y[3:5] = 1.0
-    assert qp._refine(y) is None
+    assert qp.refine(y) is None
     sol = qp.solve()
     assert sol.ok and sol.dq[0, 0] == pytest.approx(0.5, abs=1e-5)
 
@@ -273,11 +276,11 @@ def test_warm_start_from_the_result_converges_at_once(resolver_for):
 
 def test_one_qp_problem_serves_every_goal(resolver_for):
     r = resolver_for(2)
-    solver = r.qp._solver
+    solver = r.qp.osqp_problem
     for goal in (PositionGoal((0.01, 0.0, 0.3)), PoseGoal((0.0, 0.01, 0.31)),
                  AxisGoal((0.0, 0.0, 0.32), axis=(0.05, 0.0, 1.0))):
         r.solve(goal)
-    assert r.qp._solver is solver
+    assert r.qp.osqp_problem is solver
 
 
 @pytest.mark.parametrize("bad", [
