@@ -8,12 +8,15 @@ prints (stdout and stderr merged, progress-bar redraws included) is timestamped 
 process start.
 
 Run: ``python benchmarks/bench_cold_start.py [ROOT] [--source head|worktree] [--warm 1]
-[--json] [--lines] [--keep]``. ``ROOT`` is the repository root (default: this file's
+[--serial] [--json] [--lines] [--keep]``. ``ROOT`` is the repository root (default: this file's
 parent's parent). ``--source head`` clones the committed ``HEAD``; ``--source worktree``
 copies the tracked and untracked-but-not-ignored files as they are on disk (to measure
 uncommitted work). Prints, per run, the time to the first goal reached (the progress bar
 leaving 0/N), the time of the first-run compile notice if one was printed, and the total
-[s]. Wall-clock figures on a shared machine are noisy: repeat and compare medians.
+[s]. ``--serial`` adds a ``cold-serial`` run (fresh, empty caches again) with the background
+compile of :mod:`pneutrunk.cascade.warmup` switched off, the peer to compare the cold run
+with in the same process. Wall-clock figures on a shared machine are noisy: repeat and
+compare medians.
 """
 
 from __future__ import annotations
@@ -103,7 +106,7 @@ def count_cache_files(*dirs: Path) -> int:
     return sum(1 for d in dirs if d.exists() for _ in d.rglob("*.nbi"))
 
 
-def bench(root: Path, source: str, warm_runs: int, keep: bool) -> dict:
+def bench(root: Path, source: str, warm_runs: int, serial: bool, keep: bool) -> dict:
     """Fresh copy + venv + install in a temporary directory, then cold and warm demo runs."""
     tmp = Path(tempfile.mkdtemp(prefix="pneutrunk-cold-"))
     try:
@@ -114,16 +117,22 @@ def bench(root: Path, source: str, warm_runs: int, keep: bool) -> dict:
         env.update(XDG_CACHE_HOME=str(tmp / "xdg"), NUMBA_CACHE_DIR=str(tmp / "numba"),
                    PATH=f"{venv / 'bin'}{os.pathsep}{env.get('PATH', '')}",
                    VIRTUAL_ENV=str(venv))
-        for inherited in ("PYTHONPATH", "PYTHONDONTWRITEBYTECODE", "PYTHONHOME"):
+        for inherited in ("PYTHONPATH", "PYTHONDONTWRITEBYTECODE", "PYTHONHOME",
+                          "PNEUTRUNK_BACKGROUND_COMPILE"):
             env.pop(inherited, None)
         before = count_cache_files(tmp / "numba", repo)
         if before:
             sys.exit(f"the Numba cache is not empty before the cold run ({before} index files)")
         runs = []
-        for label in ["cold"] + ["warm"] * warm_runs:
+        for label in ["cold"] + ["warm"] * warm_runs + ["cold-serial"] * serial:
+            if label == "cold-serial":
+                # Empty caches again, and every kernel compiled in the demo's own process.
+                env.update(XDG_CACHE_HOME=str(tmp / "xdg-serial"),
+                           NUMBA_CACHE_DIR=str(tmp / "numba-serial"),
+                           PNEUTRUNK_BACKGROUND_COMPILE="0")
             run = timed_run([str(venv / "bin" / "cascade"), "demo", "--no-viz"], env, tmp)
             run["label"] = label
-            run["cache_index_files"] = count_cache_files(tmp / "numba", repo)
+            run["cache_index_files"] = count_cache_files(Path(env["NUMBA_CACHE_DIR"]), repo)
             runs.append(run)
         return {"source": source, "install_s": round(install_s, 2), "runs": runs,
                 "tmp": str(tmp) if keep else None}
@@ -143,11 +152,13 @@ def main() -> None:
                         default=Path(__file__).resolve().parent.parent)
     parser.add_argument("--source", choices=("head", "worktree"), default="head")
     parser.add_argument("--warm", type=int, default=1, help="number of warm runs")
+    parser.add_argument("--serial", action="store_true",
+                        help="add a cold run without the background compile")
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--lines", action="store_true", help="print every timestamped line")
     parser.add_argument("--keep", action="store_true", help="keep the temporary directory")
     args = parser.parse_args()
-    result = bench(args.root.resolve(), args.source, args.warm, args.keep)
+    result = bench(args.root.resolve(), args.source, args.warm, args.serial, args.keep)
     if args.json:
         for run in result["runs"]:
             run["lines"] = [[round(t, 3), text] for t, text in run["lines"]]
@@ -158,9 +169,9 @@ def main() -> None:
         return
     print(f"source {result['source']}, install {result['install_s']:.1f} s"
           + (f", kept in {result['tmp']}" if result["tmp"] else ""))
-    print("run   exit  first goal [s]  compile notice [s]  total [s]  cache index files")
+    print("run          exit  first goal [s]  compile notice [s]  total [s]  cache index files")
     for run in result["runs"]:
-        print(f"{run['label']:4s}  {run['exit']:4d}  {_fmt(run['first_goal_s']):>14s}  "
+        print(f"{run['label']:11s}  {run['exit']:4d}  {_fmt(run['first_goal_s']):>14s}  "
               f"{_fmt(run['notice_s']):>18s}  {run['total_s']:9.2f}  "
               f"{run['cache_index_files']:17d}")
         if args.lines:

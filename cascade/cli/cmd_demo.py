@@ -70,9 +70,12 @@ def run_demo_command(args: argparse.Namespace) -> int:
     from pneutrunk.cascade.demo import demo_goals, outcome_dict, run_demo
     from pneutrunk.cascade.model import build_chain
     from pneutrunk.cascade.runtime.runtime import Chain
+    from pneutrunk.cascade.warmup import KernelWarmup
 
     exit_on_sigterm()
     config = load_chain_config(args.config)
+    # Says so if kernels compile (first run), and compiles the resolver's on the other core.
+    warmup = KernelWarmup(args.config, command_name="cascade demo").start()
     viewer = None
     if not args.no_viz or args.record is not None:
         viewer = open_viewer(build_chain(config).model, not args.no_viz, args.record,
@@ -91,6 +94,7 @@ def run_demo_command(args: argparse.Namespace) -> int:
                 bar.n = i
                 bar.set_postfix_str(goal.label)
                 bar.refresh()
+                warmup.wait_for_goal(i)
 
             result = run_demo(chain, goals=goals, progress=progress)
             bar.n = len(goals)
@@ -100,6 +104,7 @@ def run_demo_command(args: argparse.Namespace) -> int:
                 viewer.save_html(args.record)
             timing = chain.timing()
     finally:
+        warmup.stop()
         if bar is not None:
             bar.close()
         if viewer is not None:
