@@ -17,8 +17,13 @@ Constraints ``l <= A x <= u``:
   ``dP_kb/dalpha_x``, ``dP_kb/dalpha_y`` and ``dP_kb/dP_agr`` of module ``k``, bellows ``b``.
 
 Each column of ``A`` has exactly four entries (its identity row, then the three pressure rows
-of its module), so ``A``'s values form a ``(3N, 4)`` array in column order; the kernels see
-the pressure coefficients through the named views of :class:`QPArrays`.
+of its module), so ``A``'s values form a ``(3N, 4)`` array in column order, copied from the
+pressure derivatives when OSQP needs them.
+
+All values live in one flat buffer that the kernels take as one argument (Numba's dispatcher
+pays about 1 us per array inside a NamedTuple on every call); :func:`qp_views` is the one
+definition of its layout, giving the named views of :class:`QPArrays` to Python and to the
+kernels alike.
 
 Solving (:meth:`ResolverQP.solve`): when the unconstrained minimiser satisfies every row it
 is the solution and OSQP is skipped; otherwise OSQP runs at a loose tolerance, the active
@@ -37,6 +42,8 @@ import numpy as np
 import osqp
 from numba import njit
 from scipy import sparse
+
+from pneutrunk.cascade.resolver.feedforward import ff_evaluate
 
 SOLVED = osqp.SolverStatus.OSQP_SOLVED
 SOLVED_INACCURATE = osqp.SolverStatus.OSQP_SOLVED_INACCURATE
@@ -100,18 +107,17 @@ class QPSolution:
 
 
 class QPArrays(NamedTuple):
-    """The QP's values, owned by :class:`ResolverQP` and written in place by its kernels.
+    """Named views of the QP's value buffer (see :func:`qp_views`), written in place.
 
     Attributes:
         cost_values: ``P``'s CSC values: the upper triangle of the tilt block column by
             column, then the stiffness diagonal.
         cost_matrix: ``(3N, 3N)`` dense ``P``.
         gradient: ``(3N,)`` linear cost ``g``.
-        dp_dtilt: ``(N, 3, 2)`` view of ``A``'s values: ``[k, b, axis]`` is the coefficient
-            of module ``k``'s tilt step about ``axis`` in its bellows-``b`` pressure row
-            [bar/rad].
-        dp_dstiffness: ``(N, 3)`` view of ``A``'s values: the coefficient of module ``k``'s
-            ``P_agr`` step in its bellows-``b`` pressure row [bar/bar].
+        pressures_bar: ``(N, 3)`` feed-forward pressures at the step's start [bar].
+        dp_dtilt: ``(N, 3, 2)`` their derivatives per tilt, the pressure rows' tilt
+            coefficients [bar/rad].
+        dp_dstiffness: ``(N, 3)`` their derivatives per ``P_agr`` [bar/bar].
         lower: ``(6N,)`` lower row bounds ``l``.
         upper: ``(6N,)`` upper row bounds ``u``.
         tilt_step: ``(2N,)`` the unconstrained minimiser's tilt step [rad].
@@ -120,6 +126,7 @@ class QPArrays(NamedTuple):
     cost_values: np.ndarray
     cost_matrix: np.ndarray
     gradient: np.ndarray
+    pressures_bar: np.ndarray
     dp_dtilt: np.ndarray
     dp_dstiffness: np.ndarray
     lower: np.ndarray
@@ -131,43 +138,30 @@ class StepLimits(NamedTuple):
     """The boxes and step sizes of a resolver step (fixed for a resolver).
 
     Attributes:
-        tilt_lower_rad: ``(N, 2)`` lower tilt limits [rad].
-        tilt_upper_rad: ``(N, 2)`` upper tilt limits [rad].
+        band: ``(N,)`` :data:`~pneutrunk.cascade.resolver.feedforward.BAND_DTYPE` records:
+            tilt limits [rad], upper ``P_agr`` limit [bar], bellows pressure band [bar].
         max_tilt_step_rad: Largest tilt step [rad].
-        stiffness_upper_bar: ``(N,)`` upper ``P_agr`` limits [bar].
         max_stiffness_step_bar: Largest ``P_agr`` step [bar].
-        pressure_lower_bar: ``(N, 3)`` lowest bellows pressures [bar].
-        pressure_upper_bar: ``(N, 3)`` highest bellows pressures [bar].
     """
 
-    tilt_lower_rad: np.ndarray
-    tilt_upper_rad: np.ndarray
+    band: np.ndarray
     max_tilt_step_rad: float
-    stiffness_upper_bar: np.ndarray
     max_stiffness_step_bar: float
-    pressure_lower_bar: np.ndarray
-    pressure_upper_bar: np.ndarray
 
 
 class StepStart(NamedTuple):
-    """Where a step starts: the iterate, its ``P_agr`` floor and the linearised model there.
+    """Where a step starts.
 
     Attributes:
         tilts_rad: ``(N, 2)`` tilts [rad].
         stiffness_bar: ``(N,)`` ``P_agr`` [bar].
         stiffness_floor_bar: ``(N,)`` lowest ``P_agr`` allowed (range and load minimum) [bar].
-        pressures_bar: ``(N, 3)`` feed-forward pressures [bar].
-        dp_dtilt_bar_per_rad: ``(N, 3, 2)`` their derivatives per tilt [bar/rad].
-        dp_dstiffness: ``(N, 3)`` their derivatives per ``P_agr`` [bar/bar].
         pressure_margin_bar: ``(N, 3)`` tightening of each bellows' band [bar].
     """
 
     tilts_rad: np.ndarray
     stiffness_bar: np.ndarray
     stiffness_floor_bar: np.ndarray
-    pressures_bar: np.ndarray
-    dp_dtilt_bar_per_rad: np.ndarray
-    dp_dstiffness: np.ndarray
     pressure_margin_bar: np.ndarray
 
 
@@ -218,27 +212,27 @@ class ResolverQP:
         self._tilt_count = 2 * n
         self._variable_count = 3 * n
         nt, nx = self._tilt_count, self._variable_count
+        self._values = np.zeros(qp_buffer_size(n))
+        self.arrays = qp_views(self._values, n)
+        a = self.arrays
+        a.cost_matrix[:] = np.eye(nx)
+        a.lower[:], a.upper[:] = -1.0, 1.0
         # P: tilt column j holds rows 0..j (upper triangle), stiffness column j row j.
         self._triangle_rows = np.concatenate([np.arange(j + 1) for j in range(nt)])
         self._triangle_cols = np.concatenate([np.full(j + 1, j) for j in range(nt)])
         p_indices = np.r_[self._triangle_rows, np.arange(nt, nx)]
         p_indptr = np.r_[0, np.cumsum(np.r_[np.arange(1, nt + 1), np.ones(n, int)])]
-        p_values = np.ones(p_indices.size)
-        cost = sparse.csc_matrix((p_values.copy(), p_indices, p_indptr), shape=(nx, nx))
-        # A: column j -> rows [j, 3N + 3k + 0..2] with k the module of variable j.
+        cost = sparse.csc_matrix((np.ones(p_indices.size), p_indices, p_indptr),
+                                 shape=(nx, nx))
+        # A: column j -> rows [j, 3N + 3k + 0..2] with k the module of variable j; its values
+        # per column: the identity entry, then the three pressure rows.
         module_of = np.r_[np.repeat(np.arange(n), 2), np.arange(n)]
         a_indices = np.stack([np.arange(nx)] + [nx + 3 * module_of + b for b in range(3)],
                              axis=1).ravel()
-        a_values = np.ones((nx, 4))           # per column: identity entry, three pressure rows
-        self._a_values_flat = a_values.reshape(-1)   # a view: OSQP's Ax
+        self._a_values = np.ones((nx, 4))
+        self._a_values_flat = self._a_values.reshape(-1)   # a view: OSQP's Ax
         constraints = sparse.csc_matrix((self._a_values_flat.copy(), a_indices,
                                          4 * np.arange(nx + 1)), shape=(2 * nx, nx))
-        self.arrays = QPArrays(
-            cost_values=p_values, cost_matrix=np.eye(nx), gradient=np.zeros(nx),
-            dp_dtilt=a_values[:nt].reshape(n, 2, 4)[:, :, 1:].transpose(0, 2, 1),
-            dp_dstiffness=a_values[nt:, 1:], lower=np.full(2 * nx, -1.0),
-            upper=np.full(2 * nx, 1.0), tilt_step=np.zeros(nt))
-        a = self.arrays
         self._solver = osqp.OSQP()
         self._solver.setup(cost, a.gradient, constraints, a.lower, a.upper, verbose=False,
                            eps_abs=settings.eps_abs, eps_rel=settings.eps_rel,
@@ -255,28 +249,30 @@ class ResolverQP:
         self._zero_dual = np.zeros(2 * nx)
 
     # -- writing the problem -------------------------------------------------------------------
-    def linearise_and_fill(self, goal: GoalLinearisation, weights: CostWeights,
-                           start: StepStart, limits: StepLimits) -> float:
-        """Write the cost, the pressure rows and every bound of a resolver step.
+    def linearise_and_fill(self, feedforward: np.ndarray, goal: GoalLinearisation,
+                           weights: CostWeights, start: StepStart, limits: StepLimits) -> float:
+        """Linearise the feed-forward model and write the cost, pressure rows and bounds.
 
         Args:
+            feedforward: ``(N,)`` the modules' feed-forward records (see
+                :func:`~pneutrunk.cascade.resolver.feedforward.ff_evaluate`).
             goal: The goal error linearised at ``start``.
             weights: Weights of the cost terms.
-            start: The iterate and the linearised feed-forward model there.
+            start: The iterate.
             limits: The boxes and step sizes.
 
         Returns:
             The term added to the tilt block's diagonal (damping, regularisation, posture):
             the tilt block minus it is ``J_w^T J_w``.
         """
-        added, self._unconstrained_feasible = prepare_step(goal, weights, start, limits,
-                                                           self.arrays)
+        added, self._unconstrained_feasible = prepare_step(feedforward, goal, weights, start,
+                                                           limits, self._values)
         self._matrices_changed = True
         return added
 
     def refill_bounds(self, start: StepStart, limits: StepLimits) -> None:
         """Rewrite the bounds only (after a change of ``start.pressure_margin_bar``)."""
-        fill_bounds(start, limits, self.arrays)
+        fill_bounds(start, limits, self._values)
         self._unconstrained_feasible = None
 
     def set_cost(self, tilt_hessian: np.ndarray, stiffness_curvature: float,
@@ -288,11 +284,10 @@ class ResolverQP:
             stiffness_curvature: Diagonal value of the stiffness block.
             tilt_gradient: ``(2N,)`` linear term of the tilt steps.
         """
-        a, nt = self.arrays, self._tilt_count
+        a, nt, nx = self.arrays, self._tilt_count, self._variable_count
         a.cost_matrix[:] = 0.0
         a.cost_matrix[:nt, :nt] = tilt_hessian
-        a.cost_matrix[np.arange(nt, self._variable_count),
-                      np.arange(nt, self._variable_count)] = stiffness_curvature
+        a.cost_matrix[np.arange(nt, nx), np.arange(nt, nx)] = stiffness_curvature
         a.cost_values[:self._triangle_rows.size] = tilt_hessian[self._triangle_rows,
                                                                 self._triangle_cols]
         a.cost_values[self._triangle_rows.size:] = stiffness_curvature
@@ -385,7 +380,8 @@ class ResolverQP:
             return None
         x = np.empty(self._variable_count)
         try:
-            ok = refine_active_set(self.arrays, np.ascontiguousarray(duals, dtype=float), x)
+            ok = refine_active_set(self._values, self.module_count,
+                                   np.ascontiguousarray(duals, dtype=float), x)
         except np.linalg.LinAlgError:   # a degenerate active set (dependent rows)
             return None
         return x if ok else None
@@ -393,7 +389,7 @@ class ResolverQP:
     def _unconstrained_is_feasible(self) -> bool:
         """Whether the unconstrained minimiser (in ``arrays.tilt_step``) is feasible."""
         if self._unconstrained_feasible is None:   # values written since the last check
-            self._unconstrained_feasible = unconstrained_step(self.arrays)
+            self._unconstrained_feasible = unconstrained_step(self._values, self.module_count)
         return self._unconstrained_feasible
 
     def _set_tolerances(self, eps_abs: float, eps_rel: float) -> None:
@@ -401,8 +397,11 @@ class ResolverQP:
 
     def _osqp(self) -> tuple:
         """One OSQP solve with the current values: (status value, text, x, y, iterations)."""
-        a = self.arrays
+        a, nt = self.arrays, self._tilt_count
         if self._matrices_changed:   # a new P or A means a new KKT factorisation
+            # A's values per column: a_values[2k + axis, 1 + b] = dP_kb / dalpha_axis.
+            self._a_values[:nt, 1:] = a.dp_dtilt.transpose(0, 2, 1).reshape(nt, 3)
+            self._a_values[nt:, 1:] = a.dp_dstiffness
             self._solver.update(q=a.gradient, l=a.lower, u=a.upper, Px=a.cost_values,
                                 Ax=self._a_values_flat)
             self._matrices_changed = False
@@ -422,6 +421,45 @@ def _usable(status_value: int, x: np.ndarray | None) -> bool:
 
 
 @njit(cache=True)
+def _section_sizes(n):  # pragma: no cover - compiled
+    """Lengths of the fields of :class:`QPArrays`, in order, for ``n`` modules."""
+    nt, nx = 2 * n, 3 * n
+    # P's upper triangle: the tilt block's nt (nt + 1) / 2 entries, then the stiffness diagonal.
+    return (n * (2 * n + 1) + n, nx * nx, nx, 3 * n, 6 * n, 3 * n, 2 * nx, 2 * nx, nt)
+
+
+@njit(cache=True)
+def qp_buffer_size(n):  # pragma: no cover - compiled
+    """Length of the value buffer of an ``n``-module QP (see :func:`qp_views`)."""
+    return np.sum(np.array(_section_sizes(n)))
+
+
+@njit(cache=True)
+def qp_views(values, n):  # pragma: no cover - compiled
+    """The named views of an ``n``-module QP's value buffer: its one layout definition.
+
+    Args:
+        values: ``(qp_buffer_size(n),)`` buffer.
+        n: Module count.
+
+    Returns:
+        :class:`QPArrays` of views into ``values``, in this order.
+    """
+    nx = 3 * n
+    ends = np.cumsum(np.array(_section_sizes(n)))
+    return QPArrays(
+        cost_values=values[0:ends[0]],
+        cost_matrix=values[ends[0]:ends[1]].reshape(nx, nx),
+        gradient=values[ends[1]:ends[2]],
+        pressures_bar=values[ends[2]:ends[3]].reshape(n, 3),
+        dp_dtilt=values[ends[3]:ends[4]].reshape(n, 3, 2),
+        dp_dstiffness=values[ends[4]:ends[5]].reshape(n, 3),
+        lower=values[ends[5]:ends[6]],
+        upper=values[ends[6]:ends[7]],
+        tilt_step=values[ends[7]:ends[8]])
+
+
+@njit(cache=True)
 def _pressure_row(n, k, b):  # pragma: no cover - compiled
     """Row of the pressure of module ``k``, bellows ``b`` (of ``n`` modules)."""
     return 3 * n + 3 * k + b
@@ -436,78 +474,70 @@ def _box_step(lower_limit, upper_limit, value, max_step):  # pragma: no cover - 
 
 
 @njit(cache=True)
-def fill_bounds(start, limits, qp):  # pragma: no cover - compiled
+def fill_bounds(start, limits, values):  # pragma: no cover - compiled
     """Bounds of the resolver QP's rows (see :mod:`pneutrunk.cascade.resolver.qp`).
 
     Variable rows: each box intersected with the step bound; pressure rows: the band,
-    shrunk by the margin, minus the current pressures (never crossing).
+    shrunk by the margin, minus the pressures at the start (never crossing).
 
     Args:
         start: :class:`StepStart`.
         limits: :class:`StepLimits`.
-        qp: :class:`QPArrays`, whose ``lower`` and ``upper`` are written.
+        values: The QP's value buffer (see :func:`qp_views`): the bounds are written.
     """
     n = start.stiffness_bar.shape[0]
+    qp = qp_views(values, n)
     for k in range(n):
+        band = limits.band[k]
         for axis in range(2):
             qp.lower[2 * k + axis], qp.upper[2 * k + axis] = _box_step(
-                limits.tilt_lower_rad[k, axis], limits.tilt_upper_rad[k, axis],
+                band.tilt_lower_rad[axis], band.tilt_upper_rad[axis],
                 start.tilts_rad[k, axis], limits.max_tilt_step_rad)
         qp.lower[2 * n + k], qp.upper[2 * n + k] = _box_step(
-            start.stiffness_floor_bar[k], limits.stiffness_upper_bar[k],
-            start.stiffness_bar[k], limits.max_stiffness_step_bar)
+            start.stiffness_floor_bar[k], band.stiffness_upper_bar, start.stiffness_bar[k],
+            limits.max_stiffness_step_bar)
         for b in range(3):
             margin = start.pressure_margin_bar[k, b]
-            high = limits.pressure_upper_bar[k, b] - margin - start.pressures_bar[k, b]
-            low = limits.pressure_lower_bar[k, b] + margin - start.pressures_bar[k, b]
+            high = band.pressure_upper_bar[b] - margin - qp.pressures_bar[k, b]
+            low = band.pressure_lower_bar[b] + margin - qp.pressures_bar[k, b]
             row = _pressure_row(n, k, b)
             qp.lower[row] = min(low, high)
             qp.upper[row] = high
 
 
 @njit(cache=True)
-def row_values(x, qp, out):  # pragma: no cover - compiled
-    """``A x`` of the resolver QP for a step ``x = (dq, ds)`` ``(3N,)`` into ``out`` ``(6N,)``.
+def _satisfies_rows(x, qp, relative_tolerance):  # pragma: no cover - compiled
+    """Whether step ``x = (dq, ds)`` satisfies every row within ``tol (1 + |row|)``.
+
+    A NaN row (a singular solve) fails.
 
     Args:
         x: ``(3N,)`` step.
-        qp: :class:`QPArrays` (the pressure rows' coefficients).
-        out: ``(6N,)`` row values.
+        qp: :class:`QPArrays`.
+        relative_tolerance: ``tol``.
     """
     n = qp.dp_dstiffness.shape[0]
-    for j in range(3 * n):
-        out[j] = x[j]
+    for i in range(3 * n):
+        tol = relative_tolerance * (1.0 + abs(x[i]))
+        if not (qp.lower[i] - tol <= x[i] <= qp.upper[i] + tol):
+            return False
     for k in range(n):
         for b in range(3):
-            out[_pressure_row(n, k, b)] = (qp.dp_dtilt[k, b, 0] * x[2 * k]
-                                           + qp.dp_dtilt[k, b, 1] * x[2 * k + 1]
-                                           + qp.dp_dstiffness[k, b] * x[2 * n + k])
-
-
-@njit(cache=True)
-def _satisfies_rows(x, qp, relative_tolerance):  # pragma: no cover - compiled
-    """Whether step ``x`` satisfies every row within ``relative_tolerance (1 + |row|)``.
-
-    A NaN row (a singular solve) fails.
-    """
-    rows = np.empty(qp.lower.shape[0])
-    row_values(x, qp, rows)
-    for i in range(rows.shape[0]):
-        tol = relative_tolerance * (1.0 + abs(rows[i]))
-        if not (qp.lower[i] - tol <= rows[i] <= qp.upper[i] + tol):
-            return False
+            r = _pressure_row(n, k, b)
+            v = (qp.dp_dtilt[k, b, 0] * x[2 * k] + qp.dp_dtilt[k, b, 1] * x[2 * k + 1]
+                 + qp.dp_dstiffness[k, b] * x[2 * n + k])
+            tol = relative_tolerance * (1.0 + abs(v))
+            if not (qp.lower[r] - tol <= v <= qp.upper[r] + tol):
+                return False
     return True
 
 
 @njit(cache=True)
-def unconstrained_step(qp):  # pragma: no cover - compiled
-    """The unconstrained minimiser ``dq = -H^-1 g_t, ds = 0`` and whether it is feasible.
+def _unconstrained(qp):  # pragma: no cover - compiled
+    """The unconstrained minimiser ``dq = -H^-1 g_t, ds = 0`` into ``qp.tilt_step``.
 
     ``H`` is positive definite (damping on its diagonal), so a Cholesky factorisation
     solves it; were it not, the step is NaN and infeasible, and OSQP takes over.
-
-    Args:
-        qp: :class:`QPArrays`; the step is written to ``qp.tilt_step``.
 
     Returns:
         Whether ``(dq, 0)`` satisfies every row (it is then the QP's solution).
@@ -535,7 +565,13 @@ def unconstrained_step(qp):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def refine_active_set(qp, duals, x_out):  # pragma: no cover - compiled
+def unconstrained_step(values, n):  # pragma: no cover - compiled
+    """:func:`_unconstrained` on the QP's value buffer (see :func:`qp_views`)."""
+    return _unconstrained(qp_views(values, n))
+
+
+@njit(cache=True)
+def refine_active_set(values, n, duals, x_out):  # pragma: no cover - compiled
     """Exact minimiser of the resolver QP on the active set its duals show.
 
     Rows whose dual exceeds ``1e-6`` of the largest in magnitude are held at their bound
@@ -545,15 +581,16 @@ def refine_active_set(qp, duals, x_out):  # pragma: no cover - compiled
     meets the KKT conditions of the convex QP).
 
     Args:
-        qp: :class:`QPArrays`.
+        values: The QP's value buffer (see :func:`qp_views`).
+        n: Module count.
         duals: ``(6N,)`` OSQP duals.
         x_out: ``(3N,)`` the refined solution (valid when True is returned).
 
     Returns:
         Whether the refined solution checks out.
     """
-    nx, row_count = qp.gradient.shape[0], qp.lower.shape[0]
-    n = nx // 3
+    qp = qp_views(values, n)
+    nx, row_count = 3 * n, 6 * n
     scale = 0.0
     for i in range(row_count):
         if not math.isfinite(duals[i]):
@@ -584,10 +621,11 @@ def refine_active_set(qp, duals, x_out):  # pragma: no cover - compiled
         else:             # the pressure row of module k, bellows b
             k, b = (r - nx) // 3, (r - nx) % 3
             columns = (2 * k, 2 * k + 1, 2 * n + k)
-            values = (qp.dp_dtilt[k, b, 0], qp.dp_dtilt[k, b, 1], qp.dp_dstiffness[k, b])
+            coefficients = (qp.dp_dtilt[k, b, 0], qp.dp_dtilt[k, b, 1],
+                            qp.dp_dstiffness[k, b])
             for c in range(3):
-                kkt[kkt_row, columns[c]] = values[c]
-                kkt[columns[c], kkt_row] = values[c]
+                kkt[kkt_row, columns[c]] = coefficients[c]
+                kkt[columns[c], kkt_row] = coefficients[c]
         rhs[kkt_row] = qp.upper[r] if at_upper[a] else qp.lower[r]
     solution = np.linalg.solve(kkt, rhs)
     for a in range(m):
@@ -601,7 +639,7 @@ def refine_active_set(qp, duals, x_out):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def assemble_cost(goal, tilts, weights, qp):  # pragma: no cover - compiled
+def _assemble_cost(goal, tilts, weights, qp):  # pragma: no cover - compiled
     """Cost of the resolver QP from the weighted goal error (one pass, no temporaries).
 
     ``H = J_w^T J_w + (mu + reg d + w_post^2) I`` with ``J_w = diag(w) J`` and ``d`` the
@@ -656,24 +694,30 @@ def assemble_cost(goal, tilts, weights, qp):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def prepare_step(goal, weights, start, limits, qp):  # pragma: no cover - compiled
-    """Everything a resolver step writes into its QP before the solve, in one call.
+def prepare_step(feedforward, goal, weights, start, limits, values):  # pragma: no cover
+    """Everything a resolver step writes into its QP, and its unconstrained minimiser.
 
-    :func:`assemble_cost`, the pressure rows from the linearised model,
-    :func:`fill_bounds` and :func:`unconstrained_step`.
+    The feed-forward model linearised at the start
+    (:func:`~pneutrunk.cascade.resolver.feedforward.ff_evaluate`), the cost, every bound
+    (:func:`fill_bounds`) and the unconstrained minimiser (:func:`unconstrained_step`), in
+    one call.
 
     Args:
+        feedforward: ``(N,)`` feed-forward records of the modules.
         goal: :class:`GoalLinearisation` at the start.
         weights: :class:`CostWeights`.
         start: :class:`StepStart`.
         limits: :class:`StepLimits`.
-        qp: :class:`QPArrays`, written.
+        values: The QP's value buffer (see :func:`qp_views`), written.
 
     Returns:
-        ``add`` of :func:`assemble_cost` and whether the unconstrained minimiser is feasible.
+        ``add`` of :func:`_assemble_cost` and whether the unconstrained minimiser is
+        feasible.
     """
-    add = assemble_cost(goal, start.tilts_rad.reshape(-1), weights, qp)
-    qp.dp_dtilt[:] = start.dp_dtilt_bar_per_rad
-    qp.dp_dstiffness[:] = start.dp_dstiffness
-    fill_bounds(start, limits, qp)
-    return add, unconstrained_step(qp)
+    n = start.stiffness_bar.shape[0]
+    qp = qp_views(values, n)
+    ff_evaluate(feedforward, start.tilts_rad, start.stiffness_bar, True, qp.pressures_bar,
+                qp.dp_dtilt, qp.dp_dstiffness)
+    add = _assemble_cost(goal, start.tilts_rad.reshape(-1), weights, qp)
+    fill_bounds(start, limits, values)
+    return add, _unconstrained(qp)

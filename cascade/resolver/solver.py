@@ -164,14 +164,10 @@ class Resolver:
                             for p in chain.profiles])
         self._p_lo = np.full((n, 3), lim.pressure_min_bar)
         self._p_hi = np.repeat(max_bar[:, None], 3, axis=1)
-        self._limits = StepLimits(
-            tilt_lower_rad=self._tilt_lo, tilt_upper_rad=self._tilt_hi,
-            max_tilt_step_rad=math.radians(lim.max_step_tilt_deg),
-            stiffness_upper_bar=self._s_hi,
-            max_stiffness_step_bar=float(lim.max_step_stiffness_bar),
-            pressure_lower_bar=self._p_lo, pressure_upper_bar=self._p_hi)
         self._band = band_records(self._tilt_lo, self._tilt_hi, self._s_hi, self._p_lo,
                                   self._p_hi)
+        self._limits = StepLimits(self._band, math.radians(lim.max_step_tilt_deg),
+                                  float(lim.max_step_stiffness_bar))
         w = cfg.weights
         self._w_pos, self._w_ori = w.position_per_m, w.orientation_per_rad
         self._w_post2 = w.posture_per_rad ** 2
@@ -495,11 +491,10 @@ class Resolver:
         n, qp = self.module_count, self.qp
         margin = self._margin
         margin[:] = 0.0
-        pressures, dp_dtilt, dp_dstiffness = self.ff.linearise(iterate.tilts, iterate.stiffness)
-        start = StepStart(iterate.tilts, iterate.stiffness, stiffness_floor, pressures,
-                          dp_dtilt, dp_dstiffness, margin)
-        added = qp.linearise_and_fill(goal, CostWeights(mu, self._reg, self._w_post2,
-                                                        self._c_s), start, self._limits)
+        start = StepStart(iterate.tilts, iterate.stiffness, stiffness_floor, margin)
+        added = qp.linearise_and_fill(self.ff.records, goal,
+                                      CostWeights(mu, self._reg, self._w_post2, self._c_s),
+                                      start, self._limits)
         tilt_gradient = qp.tilt_gradient()
         violation = self._violation
         proposal = _Iterate(np.empty((n, 2)), np.empty(n))
