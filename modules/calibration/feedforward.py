@@ -103,6 +103,21 @@ def model_pressure(model, b, p_agr_bar, ax, ay):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def level_pressures(surface, ax, ay, out):  # pragma: no cover - compiled
+    """Eq. 10 for the three bellows from their coefficients at one level.
+
+    Args:
+        surface: ``(3, 6)`` surface coefficients.
+        ax: Tilt about x [deg].
+        ay: Tilt about y [deg].
+        out: ``(3,)`` pressures [bar], written.
+    """
+    for b in range(3):
+        c = surface[b]
+        out[b] = surface_pressure(c[0], c[1], c[2], c[3], c[4], c[5], ax, ay)
+
+
+@njit(cache=True)
 def surface_coefficients_batch(models, module_index, p_agr_bar, slope, out
                                ):  # pragma: no cover - compiled
     """The six surface coefficients of every bellows at a batch of levels.

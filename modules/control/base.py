@@ -14,8 +14,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from pneutrunk.modules.calibration.feedforward import FeedForwardModel
-from pneutrunk.modules.control.ffvi_step import feedforward_surface
+from pneutrunk.modules.calibration.feedforward import FeedForwardModel, level_pressures
 from pneutrunk.modules.errors import InvalidInputError
 from pneutrunk.modules.kinematics import ModuleGeometry
 
@@ -131,6 +130,8 @@ class FeedForward:
         self.p_agr_min_bar, self.p_agr_max_bar = (float(v) for v in model.validity.p_agr_range_bar)
         self._level: float | None = None
         self._surface = np.zeros((3, 6))
+        self._stiffness_key: float | None = None
+        self._surface_for = self._surface
 
     def surface_at(self, level_bar: float) -> np.ndarray:
         """Surface coefficients ``(3, 6)`` at a calibrated level ``P_agr`` [bar] (cached).
@@ -150,13 +151,26 @@ class FeedForward:
         level = min(max(requested, self.p_agr_min_bar), self.p_agr_max_bar)
         return level, ((requested - level) / 3.0 if level != requested else 0.0)
 
+    def surface_for(self, stiffness_bar: float) -> np.ndarray:
+        """Surface coefficients ``(3, 6)`` for a requested ``P_agr`` [bar] (cached).
+
+        Those of the nearest calibrated level, with the spread outside the range added to
+        every bellows' constant term. The returned array is the cache; do not modify it.
+        """
+        if stiffness_bar != self._stiffness_key:
+            level, spread = self.level_and_spread(stiffness_bar)
+            surface = self.surface_at(level)
+            if spread != 0.0:
+                surface = surface.copy()
+                surface[:, 0] += spread
+            self._surface_for, self._stiffness_key = surface, stiffness_bar
+        return self._surface_for
+
     def __call__(self, reference_deg: np.ndarray, stiffness_bar: float) -> np.ndarray:
         """Feed-forward pressures ``(3,)`` [bar] (not yet clamped to the regulator range)."""
-        level, spread = self.level_and_spread(stiffness_bar)
         p = np.empty(3)
-        # Summed left to right in compiled scalar code (the FFvI kernel's own order).
-        feedforward_surface(self.surface_at(level), float(reference_deg[0]),
-                            float(reference_deg[1]), spread, p)
+        level_pressures(self.surface_for(stiffness_bar), float(reference_deg[0]),
+                        float(reference_deg[1]), p)
         return p
 
     def pressures_at_levels(self, reference_deg: np.ndarray,

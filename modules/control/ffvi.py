@@ -85,13 +85,11 @@ from pneutrunk.modules.control.base import (
     check_tilt,
 )
 from pneutrunk.modules.control.ffvi_step import (
-    CFG,
-    CONFIG_SIZE,
+    CONFIG_DTYPE,
     INFEASIBLE,
-    OUT_SIZE,
-    STATE_SIZE,
+    STATE_DTYPE,
     ffvi_step,
-    geometry_array,
+    output_arrays,
 )
 from pneutrunk.modules.control.gain_schedule import ConstantGain, GainSchedule, LinearGain
 from pneutrunk.modules.control.stiffness import RAMP_SHAPES, StiffnessSetpoint
@@ -184,31 +182,35 @@ class FFvIController:
         self.governor = StiffnessGovernor(self.pressure_max_bar)
         self.length_error = LengthError(ModuleGeometry(profile))
         self._stiffness = StiffnessSetpoint(stiffness_bar, 3.0 * self.pressure_max_bar)
-        # All dynamic state in one array the compiled step updates in place (layout in
-        # pneutrunk.modules.control.ffvi_step); the named views below are what Python reads.
-        self._state = np.zeros(STATE_SIZE)
-        self._integral_m_s = self._state[0:3]
-        self._correction_bar = self._state[3:6]
+        # All dynamic state in one record the compiled step updates in place
+        # (pneutrunk.modules.control.ffvi_step.STATE_DTYPE); the views below are what Python
+        # reads and writes.
+        self._state = np.zeros(1, dtype=STATE_DTYPE)
+        self._integral_m_s = self._state["integral_m_s"][0]
+        self._correction_bar = self._state["correction_bar"][0]
+        self._expected_tilt_deg = self._state["expected_tilt_deg"][0]
         self._common_to_drop_bar = 0.0
         self._dropped_fraction = 1.0
-        geometry = self.length_error.geometry
-        self._geometry = geometry_array(geometry.top_points_m, geometry.base_points_m,
-                                        geometry.joint_height_m, geometry.top_offset_m)
+        self._geometry = self.length_error.geometry.records
         cfg = self.config
-        flags = np.zeros(CONFIG_SIZE)
-        flags[CFG["p_max"]] = self.pressure_max_bar
-        flags[CFG["margin_lo"]] = self.governor.margin_bar
-        flags[CFG["margin_hi"]] = self.pressure_max_bar - self.governor.margin_bar
-        flags[CFG["integral_enabled"]] = cfg.integral_enabled
-        flags[CFG["zero_sum"]] = cfg.zero_sum
-        flags[CFG["product"]] = cfg.integral_form == "product"
-        flags[CFG["filtered"]] = cfg.response_time_s is not None
+        flags = np.zeros(1, dtype=CONFIG_DTYPE)
+        flags["pressure_max_bar"] = self.pressure_max_bar
+        flags["margin_lower_bar"] = self.governor.margin_bar
+        flags["margin_upper_bar"] = self.pressure_max_bar - self.governor.margin_bar
+        flags["integral_enabled"] = cfg.integral_enabled
+        flags["zero_sum"] = cfg.zero_sum
+        flags["product_form"] = cfg.integral_form == "product"
+        flags["filtered"] = cfg.response_time_s is not None
+        # Three configurations of the step: the plain model with the governor's feasibility
+        # test, without it (after the governor moved the level), and a replaced evaluator.
         self._flags = flags
         self._flags_checked = flags.copy()
-        self._flags_checked[CFG["check_feasible"]] = cfg.limit_stiffness
+        self._flags_checked["check_feasible"] = cfg.limit_stiffness
+        self._flags_given = flags.copy()
+        self._flags_given["feedforward_given"] = True
         self._blend_dt = math.nan
         self._blend = 0.0
-        self._expected = (0.0, 0.0)  # as floats; valid when state[8] is set
+        self._expected: tuple[float, float] | None = None  # the expected response [deg]
 
     # -- construction of the paper's configurations -------------------------------------------
     @classmethod
@@ -242,7 +244,8 @@ class FFvIController:
 
     def reset(self) -> None:
         """Clear the integrators and finish any stiffness ramp at its target."""
-        self._state[:] = 0.0  # integrals, corrections, expected response (marked unset)
+        self._state[:] = np.zeros(1, dtype=STATE_DTYPE)  # integrals, corrections, expected
+        self._expected = None
         self._common_to_drop_bar = 0.0
         self._dropped_fraction = 1.0
         self._stiffness.reset()
@@ -294,37 +297,32 @@ class FFvIController:
         if cfg.response_time_s is not None:
             if dt != self._blend_dt:
                 self._blend_dt, self._blend = dt, 1.0 - math.exp(-dt / cfg.response_time_s)
-            state = self._state
-            if state[8] == 0.0:
-                ex, ey = mx, my  # start where the module is
-                state[8] = 1.0
-            else:
-                ex, ey = self._expected
+            # The expected response starts where the module is.
+            ex, ey = (mx, my) if self._expected is None else self._expected
             ex += self._blend * (rx - ex)
             ey += self._blend * (ry - ey)
             self._expected = (ex, ey)
-            state[6], state[7] = ex, ey
+            expected = self._expected_tilt_deg
+            expected[0] = ex
+            expected[1] = ey
             if cfg.gain_error == "integrated":
                 e_gain = math.hypot(ex - mx, ey - my)
         gain = float(cfg.gain_schedule(e_gain)) if cfg.integral_enabled else 0.0
         # One fresh block per step: callers keep outputs (e.g. a command queued for the
         # next cycle), so they must not be overwritten by the next step.
-        block = np.empty(OUT_SIZE)
-        saturated = np.empty(3, dtype=np.bool_)
+        arrays = output_arrays()
+        pressures, ff_bar, correction, integral, length_error, tilt_error, saturated = arrays
+        reference, measured, step = (rx, ry), (mx, my), (dt, gain, drop_bar)
         feedforward = self.feedforward
         if type(feedforward) is FeedForward:
             # The plain model: evaluated inside the compiled step, with the governor's
             # feasibility test there too; the governor's search only when it fails.
-            level, spread = feedforward.level_and_spread(stiffness)
-            code = ffvi_step(rx, ry, mx, my, dt, gain, drop_bar,
-                             feedforward.surface_at(level), spread, False, self._geometry,
-                             self._flags_checked, self._state, block, saturated)
+            code = ffvi_step(reference, measured, step, feedforward.surface_for(stiffness),
+                             self._geometry, self._flags_checked, self._state, arrays)
             if code == INFEASIBLE:
                 stiffness = self.governor(feedforward, ref, stiffness)
-                level, spread = feedforward.level_and_spread(stiffness)
-                ffvi_step(rx, ry, mx, my, dt, gain, drop_bar,
-                          feedforward.surface_at(level), spread, False, self._geometry,
-                          self._flags, self._state, block, saturated)
+                ffvi_step(reference, measured, step, feedforward.surface_for(stiffness),
+                          self._geometry, self._flags, self._state, arrays)
         else:
             # A replaced evaluator (e.g. a runtime's load-compensated one): call it, once
             # more only if the governor moves the level.
@@ -332,17 +330,17 @@ class FFvIController:
             if cfg.limit_stiffness and not self.governor.feasible(ff):
                 stiffness = self.governor(feedforward, ref, stiffness)
                 ff = feedforward(ref, stiffness)
-            block[3:6] = ff
-            ffvi_step(rx, ry, mx, my, dt, gain, drop_bar, _NO_SURFACE, 0.0, True,
-                      self._geometry, self._flags, self._state, block, saturated)
+            ff_bar[:] = ff
+            ffvi_step(reference, measured, step, _NO_SURFACE, self._geometry,
+                      self._flags_given, self._state, arrays)
         return ControllerOutput(
-            pressures_bar=block[0:3],
-            feedforward_bar=block[3:6],
-            correction_bar=block[6:9],
-            integral_m_s=block[9:12],
+            pressures_bar=pressures,
+            feedforward_bar=ff_bar,
+            correction_bar=correction,
+            integral_m_s=integral,
             gain=gain,
-            length_error_m=block[12:15],
-            tilt_error_deg=block[15:17],
+            length_error_m=length_error,
+            tilt_error_deg=tilt_error,
             total_error_deg=e_t,
             stiffness_bar=stiffness,
             saturated=saturated,

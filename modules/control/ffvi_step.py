@@ -5,25 +5,18 @@ times per 10 ms cycle. Written with NumPy on 2- and 3-element arrays, the step c
 65 us (tens of small temporaries: the inverse kinematics of three tilts, the surface
 evaluation, the masks of the anti-windup); the arithmetic itself is a few hundred flops.
 This kernel does it in scalar code, compiled with Numba, with no temporaries: the caller
-passes its state and one preallocated output block.
-
-The arithmetic mirrors the readable NumPy formulation operation for operation (same
-association order), so results are equal to the last bit except the feed-forward surface
-sum, which is summed left to right here and in
-:class:`~pneutrunk.modules.control.base.FeedForward` alike (BLAS sums in a CPU-dependent order).
+passes its state and one preallocated output block. It holds no equation of its own: eq. 1
+is :func:`~pneutrunk.modules.kinematics.bellows_length_and_jacobian` and eq. 10
+:func:`~pneutrunk.modules.calibration.feedforward.level_pressures`.
 ``tests/modules/control/test_ffvi.py`` checks the kernel against a straightforward NumPy
 reference of the controller.
 
-Layouts (float64 arrays):
+Structures (named fields, each one argument):
 
-- ``geometry`` (:data:`GEOMETRY_SIZE`): top-plate points ``bx[3], by[3]``, base points
-  ``ax[3], ay[3], az[3]`` [m], joint height ``h1`` and top offset ``h2`` [m];
-- ``config`` (:data:`CONFIG_SIZE`): the :data:`CFG` flags and limits;
-- ``state`` (:data:`STATE_SIZE`): integral [m s] ``[0:3]``, correction [bar] ``[3:6]``,
-  expected tilt [deg] ``[6:8]``, expected-tilt-valid flag ``[8]``;
-- ``out`` (:data:`OUT_SIZE`): pressures ``[0:3]``, feed-forward ``[3:6]``, correction
-  ``[6:9]`` [bar], integral ``[9:12]`` [m s], length error ``[12:15]`` [m], tilt error
-  ``[15:17]`` [deg].
+- ``config``: a ``(1,)`` :data:`CONFIG_DTYPE` record, the controller's flags and limits;
+- ``state``: a ``(1,)`` :data:`STATE_DTYPE` record, updated in place;
+- ``out``: the tuple of the step's output arrays (:data:`OUTPUT_FIELDS`, made by
+  :func:`output_arrays`), which the kernel unpacks into named arrays.
 """
 
 from __future__ import annotations
@@ -33,168 +26,159 @@ import math
 import numpy as np
 from numba import njit
 
-GEOMETRY_SIZE = 17
-STATE_SIZE = 9
-OUT_SIZE = 17
-#: Indices into the ``config`` array.
-CFG = {"p_max": 0, "margin_lo": 1, "margin_hi": 2, "integral_enabled": 3, "zero_sum": 4,
-       "product": 5, "filtered": 6, "check_feasible": 7}
-CONFIG_SIZE = len(CFG)
+from pneutrunk.modules.calibration.feedforward import level_pressures
+from pneutrunk.modules.kinematics import bellows_length_and_jacobian
+
+#: The controller's flags and limits: regulator span and the governor's margins [bar], and
+#: which parts of the method are on.
+CONFIG_DTYPE = np.dtype([
+    ("pressure_max_bar", np.float64),
+    ("margin_lower_bar", np.float64),
+    ("margin_upper_bar", np.float64),
+    ("integral_enabled", np.bool_),
+    ("zero_sum", np.bool_),
+    ("product_form", np.bool_),
+    ("filtered", np.bool_),
+    ("check_feasible", np.bool_),
+    ("feedforward_given", np.bool_),
+], align=True)
+#: The controller's dynamic state: the integral of the length errors [m s], the correction
+#: [bar], and the expected response the integrator works against [deg].
+STATE_DTYPE = np.dtype([
+    ("integral_m_s", np.float64, (3,)),
+    ("correction_bar", np.float64, (3,)),
+    ("expected_tilt_deg", np.float64, (2,)),
+], align=True)
 #: Return codes of :func:`ffvi_step`.
 DONE, INFEASIBLE = 0, 1
 
 
-def geometry_array(top_points_m: np.ndarray, base_points_m: np.ndarray, h1_m: float,
-                   h2_m: float) -> np.ndarray:
-    """The ``geometry`` layout from a module's attachment points ``(3, 3)`` and heights [m]."""
-    return np.concatenate([top_points_m[:, 0], top_points_m[:, 1], base_points_m[:, 0],
-                           base_points_m[:, 1], base_points_m[:, 2],
-                           [float(h1_m), float(h2_m)]]).astype(float)
+#: The output arrays of one step, in the order of the ``out`` tuple of :func:`ffvi_step`:
+#: commanded pressures, feed-forward (read, not written, when the config says
+#: ``feedforward_given``), correction after saturation [bar], integral of the length errors
+#: [m s], ``l(reference) - l(measured)`` [m] (all ``(3,)``), reference minus measured tilt
+#: [deg] ``(2,)``, and per bellows whether the unsaturated command left ``[0, p_max]``.
+OUTPUT_FIELDS = ("pressures_bar", "feedforward_bar", "correction_bar", "integral_m_s",
+                 "length_error_m", "tilt_error_deg", "saturated")
 
 
-@njit(cache=True, inline="always")
-def _length(geo, b, cx, sx, cy, sy):  # pragma: no cover - compiled
-    # Eq. 1 for bellows b: R = Ry(ay) Rx(ax) applied to (bx, by, h2), then Tz(h1); the same
-    # association as ModuleGeometry.top_points_in_base and bellows_lengths.
-    bx, by = geo[b], geo[3 + b]
-    h1, h2 = geo[15], geo[16]
-    px = cy * bx + sy * sx * by + sy * cx * h2
-    py = cx * by - sx * h2
-    pz = h1 - sy * bx + cy * sx * by + cy * cx * h2
-    dx, dy, dz = px - geo[6 + b], py - geo[9 + b], pz - geo[12 + b]
-    # Summed as NumPy's einsum sums the 3-vector (x with z, then y): equally accurate, and
-    # equal to the last bit to ModuleGeometry.bellows_lengths on this machine.
-    return math.sqrt(dx * dx + dz * dz + dy * dy)
+def output_arrays() -> tuple[np.ndarray, ...]:
+    """Fresh output arrays of one step, in :data:`OUTPUT_FIELDS` order.
 
-
-@njit(cache=True, inline="always")
-def _trig(alpha_deg):  # pragma: no cover - compiled
-    # np.radians multiplies by pi/180 (one rounding), as math.radians does.
-    a = alpha_deg * (math.pi / 180.0)
-    return math.cos(a), math.sin(a)
-
-
-@njit(cache=True)
-def feedforward_surface(surface, ax, ay, extra, out):  # pragma: no cover - compiled
-    """Eq. 10 per bellows ``c0 + c1 ax + c2 ay + c3 ax^2 + c4 ax ay + c5 ay^2`` [bar].
-
-    Args:
-        surface: ``(3, 6)`` surface coefficients at the level.
-        ax: Tilt reference about x [deg].
-        ay: Tilt reference about y [deg].
-        extra: Added to every bellows (the spread of a level outside the calibration) [bar].
-        out: ``(3,)`` output [bar].
+    A plain tuple, not a ``NamedTuple``: Numba's dispatcher types a plain tuple of arrays
+    in C, a ``NamedTuple`` in Python (about 1 us per array and call).
     """
-    b3, b4, b5 = ax * ax, ax * ay, ay * ay
-    for b in range(3):
-        p = (surface[b, 0] + surface[b, 1] * ax + surface[b, 2] * ay + surface[b, 3] * b3
-             + surface[b, 4] * b4 + surface[b, 5] * b5)
-        out[b] = p + extra
+    block = np.empty(17)  # the six float outputs share one allocation
+    return (block[0:3], block[3:6], block[6:9], block[9:12], block[12:15], block[15:17],
+            np.empty(3, dtype=np.bool_))
 
 
 @njit(cache=True)
-def ffvi_step(rx, ry, mx, my, dt, gain, drop_bar, surface, extra, ff_given,
-              geometry, config, state, out, saturated):  # pragma: no cover - compiled
+def _trig(alpha_deg):  # pragma: no cover - compiled
+    a = alpha_deg * (math.pi / 180.0)
+    return math.sin(a), math.cos(a)
+
+
+@njit(cache=True)
+def _length(module, b, tilt_x_deg, tilt_y_deg):  # pragma: no cover - compiled
+    sx, cx = _trig(tilt_x_deg)
+    sy, cy = _trig(tilt_y_deg)
+    length, _, _ = bellows_length_and_jacobian(module, b, sx, cx, sy, cy)
+    return length
+
+
+@njit(cache=True)
+def ffvi_step(reference_deg, measured_deg, step, surface, geometry, config, state,
+              out):  # pragma: no cover - compiled
     """One FFvI step of one module (see :meth:`FFvIController.update` for the method).
 
     Args:
-        rx: Tilt reference about x [deg].
-        ry: Tilt reference about y [deg].
-        mx: Measured tilt about x [deg].
-        my: Measured tilt about y [deg].
-        dt: Control period [s].
-        gain: Integral gain of this step [bar/(m s)].
-        drop_bar: Common mode to remove from the correction in this step [bar].
-        surface: ``(3, 6)`` feed-forward surface at the level, or unused if ``ff_given``.
-        extra: Spread added to the surface's pressures [bar] (unused if ``ff_given``).
-        ff_given: ``True``: ``out[3:6]`` already holds the feed-forward pressures.
-        geometry: Module geometry (module docstring layout).
-        config: Flags and limits (:data:`CFG`).
-        state: Controller state, updated in place.
-        out: Output block, written.
-        saturated: ``(3,)`` bool, written: the unsaturated command left ``[0, p_max]``.
+        reference_deg: ``(alpha_x, alpha_y)`` tilt reference [deg], a tuple.
+        measured_deg: ``(alpha_x, alpha_y)`` measured tilt [deg], a tuple.
+        step: ``(dt_s, gain, drop_bar)``, a tuple: the control period [s], the integral
+            gain of this step [bar/(m s)] and the common mode to remove from the correction
+            in this step [bar].
+        surface: ``(3, 6)`` eq. 10 coefficients at the level, the spread outside the
+            calibrated range already in ``c0`` (unused if the config says
+            ``feedforward_given``).
+        geometry: ``(1,)`` geometry record (:data:`~pneutrunk.modules.kinematics.GEOMETRY_DTYPE`).
+        config: ``(1,)`` :data:`CONFIG_DTYPE` record.
+        state: ``(1,)`` :data:`STATE_DTYPE` record, updated in place.
+        out: The :func:`output_arrays` tuple, written.
 
     Returns:
-        :data:`DONE`, or :data:`INFEASIBLE` (state untouched) if ``config`` asks for the
+        :data:`DONE`, or :data:`INFEASIBLE` (state untouched) if the config asks for the
         feasibility check and the feed-forward leaves the governor's margins.
     """
-    p_max = config[0]
-    if not ff_given:
-        feedforward_surface(surface, rx, ry, extra, out[3:6])
-    if config[7] != 0.0:
-        lo, hi = config[1], config[2]
+    rx, ry = reference_deg
+    mx, my = measured_deg
+    dt, gain, drop_bar = step
+    pressures, feedforward, correction, integral_out, length_error, tilt_error, saturated = out
+    cfg = config[0]
+    st = state[0]
+    module = geometry[0]
+    p_max = cfg.pressure_max_bar
+    if not cfg.feedforward_given:
+        level_pressures(surface, rx, ry, feedforward)
+    if cfg.check_feasible:
         for b in range(3):
-            if not lo <= out[3 + b] <= hi:  # a NaN is infeasible too
-                return INFEASIBLE
-    integral_on, zero_sum, product, filtered = (config[3] != 0.0, config[4] != 0.0,
-                                                config[5] != 0.0, config[6] != 0.0)
-    # Inverse kinematics at the reference and the measurement (and the expected response).
-    crx, srx = _trig(rx)
-    cry, sry = _trig(ry)
-    cmx, smx = _trig(mx)
-    cmy, smy = _trig(my)
-    if filtered:  # the expected response, advanced by the caller
-        cex, sex = _trig(state[6])
-        cey, sey = _trig(state[7])
-    step0 = step1 = step2 = 0.0
+            if not cfg.margin_lower_bar <= feedforward[b] <= cfg.margin_upper_bar:
+                return INFEASIBLE  # a NaN is infeasible too
+    # The length error at the reference, and the one integrated: against the expected
+    # response when filtered, else against the reference.
+    increments = np.empty(3)
     for b in range(3):
-        l_ref = _length(geometry, b, crx, srx, cry, sry)
-        l_meas = _length(geometry, b, cmx, smx, cmy, smy)
-        out[12 + b] = l_ref - l_meas
-        if filtered:
-            e_int = _length(geometry, b, cex, sex, cey, sey) - l_meas
+        l_meas = _length(module, b, mx, my)
+        length_error[b] = _length(module, b, rx, ry) - l_meas
+        if cfg.filtered:
+            e_int = _length(module, b, st.expected_tilt_deg[0], st.expected_tilt_deg[1]) - l_meas
         else:
-            e_int = l_ref - l_meas
-        if b == 0:
-            step0 = e_int * dt
-        elif b == 1:
-            step1 = e_int * dt
-        else:
-            step2 = e_int * dt
-    out[15] = rx - mx
-    out[16] = ry - my
+            e_int = length_error[b]
+        increments[b] = e_int * dt
+    tilt_error[0] = rx - mx
+    tilt_error[1] = ry - my
 
     if drop_bar != 0.0:
-        if not product:
-            for b in range(3):
-                state[3 + b] -= drop_bar
-        elif gain > 0:
-            for b in range(3):
-                state[b] -= drop_bar / gain
-    if integral_on:
-        if zero_sum:
-            mean = (step0 + step1 + step2) / 3.0
-            step0, step1, step2 = step0 - mean, step1 - mean, step2 - mean
         for b in range(3):
-            step = step0 if b == 0 else (step1 if b == 1 else step2)
+            if not cfg.product_form:
+                st.correction_bar[b] -= drop_bar
+            elif gain > 0:
+                st.integral_m_s[b] -= drop_bar / gain
+    if cfg.integral_enabled:
+        if cfg.zero_sum:
+            mean = (increments[0] + increments[1] + increments[2]) / 3.0
+            for b in range(3):
+                increments[b] -= mean
+        for b in range(3):
+            increment = increments[b]
             # Conditional integration: no increment that pushes a bellows whose command
             # is already at a limit further out.
-            previous = out[3 + b] + state[3 + b]
-            if (previous >= p_max and step > 0) or (previous <= 0.0 and step < 0):
-                step = 0.0
-            state[b] += step
-            if not product:
-                state[3 + b] += gain * step
+            previous = feedforward[b] + st.correction_bar[b]
+            if (previous >= p_max and increment > 0) or (previous <= 0.0 and increment < 0):
+                increment = 0.0
+            st.integral_m_s[b] += increment
+            if cfg.product_form:
+                st.correction_bar[b] = gain * st.integral_m_s[b]
             else:
-                state[3 + b] = gain * state[b]
+                st.correction_bar[b] += gain * increment
     any_saturated = False
     for b in range(3):
-        raw = out[3 + b] + state[3 + b]
+        raw = feedforward[b] + st.correction_bar[b]
         # np.clip's order: max with 0, then min with p_max; a NaN passes through.
         p = raw
         if raw == raw:
             p = raw if raw > 0.0 else 0.0
             p = p if p < p_max else p_max
-        out[b] = p
+        pressures[b] = p
         saturated[b] = raw != p
         any_saturated = any_saturated or saturated[b]
     for b in range(3):
-        if integral_on and any_saturated:
+        if cfg.integral_enabled and any_saturated:
             # Back-calculation: the stored correction becomes what was actually applied.
-            state[3 + b] = out[b] - out[3 + b]
-            if product and gain > 0:
-                state[b] = state[3 + b] / gain
+            st.correction_bar[b] = pressures[b] - feedforward[b]
+            if cfg.product_form and gain > 0:
+                st.integral_m_s[b] = st.correction_bar[b] / gain
     for b in range(3):
-        out[6 + b] = out[b] - out[3 + b]
-        out[9 + b] = state[b]
+        correction[b] = pressures[b] - feedforward[b]
+        integral_out[b] = st.integral_m_s[b]
     return DONE
