@@ -157,8 +157,8 @@ class CompensatedFeedForward(FeedForward):
     """The calibrated feed-forward plus a load offset set from outside (task rate).
 
     Evaluates the same model as :class:`~pneutrunk.modules.control.base.FeedForward` (eq. 10,
-    extended the same way outside the ``P_agr`` range), with the polynomial evaluated
-    directly on precomputed arrays: it runs every control cycle of every module.
+    extended the same way outside the ``P_agr`` range), through its methods: it runs every
+    control cycle of every module.
 
     Args:
         base: The module's feed-forward evaluator.
@@ -167,11 +167,6 @@ class CompensatedFeedForward(FeedForward):
     def __init__(self, base: FeedForward) -> None:
         super().__init__(base.model)
         self.offset_bar = np.zeros(3)
-        m = base.model
-        self._coeffs = np.ascontiguousarray(m.coefficients.reshape(-1, m.coefficients.shape[2]))
-        self._centre = float(m.p_agr_centre_bar)
-        self._half = float(m.p_agr_half_span_bar)
-        self._orders = np.arange(m.coefficients.shape[2], dtype=float)
         self._last: tuple[float, float, float, np.ndarray] | None = None
 
     def base_pressures_bar(self, reference_deg: np.ndarray, stiffness_bar: float) -> np.ndarray:
@@ -183,19 +178,9 @@ class CompensatedFeedForward(FeedForward):
         # controller, its governor) and between task ticks: reuse the last evaluation.
         if last is not None and last[0] == ax and last[1] == ay and last[2] == stiffness:
             return last[3].copy()
-        p = self._evaluate(ax, ay, stiffness)
+        p = FeedForward.__call__(self, reference_deg, stiffness)
         self._last = (ax, ay, stiffness, p)
         return p.copy()
-
-    def _evaluate(self, ax: float, ay: float, stiffness_bar: float) -> np.ndarray:
-        """Eq. 10 at tilts ``(ax, ay)`` [deg], extended linearly outside the range."""
-        level = min(max(float(stiffness_bar), self.p_agr_min_bar), self.p_agr_max_bar)
-        powers = ((level - self._centre) / self._half) ** self._orders
-        surface = (self._coeffs @ powers).reshape(3, 6)
-        p = surface @ np.array([1.0, ax, ay, ax * ax, ax * ay, ay * ay])
-        if level != stiffness_bar:
-            p = p + (float(stiffness_bar) - level) / 3.0
-        return p
 
     def __call__(self, reference_deg: np.ndarray, stiffness_bar: float) -> np.ndarray:
         """Feed-forward pressures plus the load offset ``(3,)`` [bar] (not clamped)."""
@@ -204,13 +189,7 @@ class CompensatedFeedForward(FeedForward):
     def pressures_at_levels(self, reference_deg: np.ndarray,
                             levels_bar: np.ndarray) -> np.ndarray:
         """Feed-forward plus load offset ``(L, 3)`` [bar] at one tilt for many levels."""
-        ax, ay = float(reference_deg[0]), float(reference_deg[1])
-        levels = np.asarray(levels_bar, dtype=float)
-        clamped = np.clip(levels, self.p_agr_min_bar, self.p_agr_max_bar)
-        powers = ((clamped[:, None] - self._centre) / self._half) ** self._orders
-        surface = (powers @ self._coeffs.T).reshape(-1, 3, 6)
-        basis = np.array([1.0, ax, ay, ax * ax, ax * ay, ay * ay])
-        return surface @ basis + ((levels - clamped) / 3.0)[:, None] + self.offset_bar
+        return super().pressures_at_levels(reference_deg, levels_bar) + self.offset_bar
 
 
 def stability_stiffness_bar(chain: ChainModel, feedforward: list[FeedForward],
