@@ -99,16 +99,7 @@ def top_point_in_base(module, i, sx, cx, sy, cy):  # pragma: no cover - compiled
 def bellows_length_and_jacobian(module, i, sx, cx, sy, cy):  # pragma: no cover - compiled
     """Eq. 1 for bellows ``i``: length ``l_i`` [m] and ``dl_i/d(alpha_x, alpha_y)`` [m/rad].
 
-    Args:
-        module: One :data:`GEOMETRY_DTYPE` record.
-        i: Bellows index (0, 1, 2).
-        sx: ``sin(alpha_x)``.
-        cx: ``cos(alpha_x)``.
-        sy: ``sin(alpha_y)``.
-        cy: ``cos(alpha_y)``.
-
-    Returns:
-        ``(length, dl/dalpha_x, dl/dalpha_y)``.
+    Arguments as :func:`top_point_in_base`; returns ``(length, dl/dalpha_x, dl/dalpha_y)``.
     """
     px, py, pz, rx_y, rx_z = top_point_in_base(module, i, sx, cx, sy, cy)
     bx = module.top_points_m[i, 0]

@@ -33,7 +33,6 @@ class GainSchedule(Protocol):
 
     def __call__(self, e_t_deg: float | np.ndarray) -> float | np.ndarray:
         """Gain [bar/(m s)] at the total tilt error ``e_t_deg`` [deg] (scalar or array)."""
-        """Gain at the total tilt error ``e_t_deg`` [deg]."""
         ...  # pragma: no cover
 
     @property
@@ -88,10 +87,8 @@ class ConstantGain:
 
 
 @dataclass(frozen=True)
-class LinearGain:
-    """Eq. 12/14: ``K_i = a e_t + b`` through two anchors, clamped between their gains.
-
-    The defaults give the paper's ``K_i = -68.75 e_t + 418.75`` clamped to [75, 350].
+class _TwoAnchorGain:
+    """A schedule through two anchors ``((e1, K1), (e2, K2))``, clamped between their gains.
 
     Attributes:
         anchors: ``((e1, K1), (e2, K2))`` with ``e1 < e2`` [deg], [bar/(m s)].
@@ -101,6 +98,23 @@ class LinearGain:
 
     def __post_init__(self) -> None:
         _check_anchors(self.anchors)
+
+    @property
+    def bounds(self) -> tuple[float, float]:
+        """``(min, max)`` of the gain [bar/(m s)]."""
+        (_, k1), (_, k2) = self.anchors
+        return (min(k1, k2), max(k1, k2))
+
+
+@dataclass(frozen=True)
+class LinearGain(_TwoAnchorGain):
+    """Eq. 12/14: ``K_i = a e_t + b`` through two anchors, clamped between their gains.
+
+    The defaults give the paper's ``K_i = -68.75 e_t + 418.75`` clamped to [75, 350].
+
+    Attributes:
+        anchors: ``((e1, K1), (e2, K2))`` with ``e1 < e2`` [deg], [bar/(m s)].
+    """
 
     @property
     def slope(self) -> float:
@@ -114,12 +128,6 @@ class LinearGain:
         (e1, k1), _ = self.anchors
         return k1 - self.slope * e1
 
-    @property
-    def bounds(self) -> tuple[float, float]:
-        """``(min, max)`` of the gain [bar/(m s)]."""
-        (_, k1), (_, k2) = self.anchors
-        return (min(k1, k2), max(k1, k2))
-
     def __call__(self, e_t_deg: float | np.ndarray) -> float | np.ndarray:
         """Gain [bar/(m s)] at the total tilt error ``e_t_deg`` [deg] (scalar or array)."""
         lo, hi = self.bounds
@@ -132,7 +140,7 @@ class LinearGain:
 
 
 @dataclass(frozen=True)
-class ExponentialGain:
+class ExponentialGain(_TwoAnchorGain):
     """``K_i = K1 (K2/K1)^((e_t - e1)/(e2 - e1))``: geometric fall between the anchors.
 
     The gain drops fastest just above ``e1`` (relative to the linear schedule it is lower
@@ -142,17 +150,6 @@ class ExponentialGain:
         anchors: ``((e1, K1), (e2, K2))`` [deg], [bar/(m s)].
     """
 
-    anchors: tuple[tuple[float, float], tuple[float, float]] = PAPER_ANCHORS
-
-    def __post_init__(self) -> None:
-        _check_anchors(self.anchors)
-
-    @property
-    def bounds(self) -> tuple[float, float]:
-        """``(min, max)`` of the gain [bar/(m s)]."""
-        (_, k1), (_, k2) = self.anchors
-        return (min(k1, k2), max(k1, k2))
-
     def __call__(self, e_t_deg: float | np.ndarray) -> float | np.ndarray:
         """Gain [bar/(m s)] at the total tilt error ``e_t_deg`` [deg] (scalar or array)."""
         (e1, k1), (e2, k2) = self.anchors
@@ -161,7 +158,7 @@ class ExponentialGain:
 
 
 @dataclass(frozen=True)
-class LogarithmicGain:
+class LogarithmicGain(_TwoAnchorGain):
     """``K_i = K1 + (K2 - K1) ln(e_t/e1) / ln(e2/e1)``: linear in ``log e_t``.
 
     The gain changes fastest just above ``e1`` in absolute error but evenly per decade;
@@ -171,18 +168,10 @@ class LogarithmicGain:
         anchors: ``((e1, K1), (e2, K2))`` with ``0 < e1 < e2`` [deg], [bar/(m s)].
     """
 
-    anchors: tuple[tuple[float, float], tuple[float, float]] = PAPER_ANCHORS
-
     def __post_init__(self) -> None:
-        _check_anchors(self.anchors)
+        super().__post_init__()
         if self.anchors[0][0] <= 0:
             raise InvalidInputError("anchors", "a logarithmic schedule needs e1 > 0")
-
-    @property
-    def bounds(self) -> tuple[float, float]:
-        """``(min, max)`` of the gain [bar/(m s)]."""
-        (_, k1), (_, k2) = self.anchors
-        return (min(k1, k2), max(k1, k2))
 
     def __call__(self, e_t_deg: float | np.ndarray) -> float | np.ndarray:
         """Gain [bar/(m s)] at the total tilt error ``e_t_deg`` [deg] (scalar or array)."""
