@@ -142,8 +142,13 @@ class SimulatedChain:
                     setpoints[k] = np.minimum(setpoints[k], lim)
         self.dynamics.set_setpoints(setpoints)
 
-    # -- used by the per-module adapters ------------------------------------------------------
-    def _read(self, k: int) -> ModuleReading:
+    # -- the per-module adapters' access -----------------------------------------------------
+    def read_module(self, k: int) -> ModuleReading:
+        """Sensor tilts and noisy pressure readbacks of module ``k`` (0-based), faults applied.
+
+        Raises:
+            CommunicationError: If the module's link is injected as lost.
+        """
         inj = self.injections[k]
         if inj.link_lost:
             raise CommunicationError(f"m{k + 1}", "simulated link lost")
@@ -164,7 +169,12 @@ class SimulatedChain:
             pressures = pressures + self.rng.normal(0.0, noise, 3)
         return ModuleReading(self.dynamics.time_s, measured, pressures)
 
-    def _write(self, k: int, pressures_bar: np.ndarray) -> None:
+    def write_module(self, k: int, pressures_bar: np.ndarray) -> None:
+        """Write module ``k``'s setpoints [bar]; they reach its regulators next cycle.
+
+        Raises:
+            CommunicationError: If the module's link is injected as lost.
+        """
         if self.injections[k].link_lost:
             raise CommunicationError(f"m{k + 1}", "simulated link lost")
         self.outputs.write(self.dynamics.time_s, pressures_bar, row=k)
@@ -201,8 +211,8 @@ class SimModuleAdapter(ModuleAdapter):
 
     def on_read(self) -> ModuleReading:
         """Sensor tilts and readback pressures of this module."""
-        return self.sim._read(self.index)
+        return self.sim.read_module(self.index)
 
     def on_write(self, pressures_bar: np.ndarray) -> None:
         """Set this module's regulator setpoints."""
-        self.sim._write(self.index, pressures_bar)
+        self.sim.write_module(self.index, pressures_bar)
