@@ -379,11 +379,8 @@ class ResolverQP:
         if duals is None:
             return None
         x = np.empty(self._variable_count)
-        try:
-            ok = refine_active_set(self._values, self.module_count,
-                                   np.ascontiguousarray(duals, dtype=float), x)
-        except np.linalg.LinAlgError:   # a degenerate active set (dependent rows)
-            return None
+        ok = refine_active_set(self._values, self.module_count,
+                               np.ascontiguousarray(duals, dtype=float), x)
         return x if ok else None
 
     def _unconstrained_is_feasible(self) -> bool:
@@ -421,17 +418,25 @@ def _usable(status_value: int, x: np.ndarray | None) -> bool:
 
 
 @njit(cache=True)
-def _section_sizes(n):  # pragma: no cover - compiled
-    """Lengths of the fields of :class:`QPArrays`, in order, for ``n`` modules."""
+def _offsets(n):  # pragma: no cover - compiled
+    """Where each field of :class:`QPArrays` starts in the buffer, in order, then its end."""
     nt, nx = 2 * n, 3 * n
     # P's upper triangle: the tilt block's nt (nt + 1) / 2 entries, then the stiffness diagonal.
-    return (n * (2 * n + 1) + n, nx * nx, nx, 3 * n, 6 * n, 3 * n, 2 * nx, 2 * nx, nt)
+    cost_matrix = nt * (nt + 1) // 2 + n
+    gradient = cost_matrix + nx * nx
+    pressures = gradient + nx
+    dp_dtilt = pressures + 3 * n
+    dp_dstiffness = dp_dtilt + 6 * n
+    lower = dp_dstiffness + 3 * n
+    upper = lower + 2 * nx
+    tilt_step = upper + 2 * nx
+    return (0, cost_matrix, gradient, pressures, dp_dtilt, dp_dstiffness, lower, upper,
+            tilt_step, tilt_step + nt)
 
 
-@njit(cache=True)
-def qp_buffer_size(n):  # pragma: no cover - compiled
+def qp_buffer_size(n: int) -> int:
     """Length of the value buffer of an ``n``-module QP (see :func:`qp_views`)."""
-    return np.sum(np.array(_section_sizes(n)))
+    return int(_offsets(n)[-1])
 
 
 @njit(cache=True)
@@ -446,17 +451,17 @@ def qp_views(values, n):  # pragma: no cover - compiled
         :class:`QPArrays` of views into ``values``, in this order.
     """
     nx = 3 * n
-    ends = np.cumsum(np.array(_section_sizes(n)))
+    o = _offsets(n)
     return QPArrays(
-        cost_values=values[0:ends[0]],
-        cost_matrix=values[ends[0]:ends[1]].reshape(nx, nx),
-        gradient=values[ends[1]:ends[2]],
-        pressures_bar=values[ends[2]:ends[3]].reshape(n, 3),
-        dp_dtilt=values[ends[3]:ends[4]].reshape(n, 3, 2),
-        dp_dstiffness=values[ends[4]:ends[5]].reshape(n, 3),
-        lower=values[ends[5]:ends[6]],
-        upper=values[ends[6]:ends[7]],
-        tilt_step=values[ends[7]:ends[8]])
+        cost_values=values[o[0]:o[1]],
+        cost_matrix=values[o[1]:o[2]].reshape(nx, nx),
+        gradient=values[o[2]:o[3]],
+        pressures_bar=values[o[3]:o[4]].reshape(n, 3),
+        dp_dtilt=values[o[4]:o[5]].reshape(n, 3, 2),
+        dp_dstiffness=values[o[5]:o[6]].reshape(n, 3),
+        lower=values[o[6]:o[7]],
+        upper=values[o[7]:o[8]],
+        tilt_step=values[o[8]:o[9]])
 
 
 @njit(cache=True)
@@ -533,34 +538,66 @@ def _satisfies_rows(x, qp, relative_tolerance):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def _solve_in_place(matrix, rhs):  # pragma: no cover - compiled
+    """Solve ``matrix x = rhs`` by Gaussian elimination with partial pivoting, in place.
+
+    LAPACK's ``gesv`` algorithm (and its criterion: an exactly zero pivot is singular),
+    written out because compiling Numba's ``np.linalg`` bindings takes 10-20 s per kernel
+    on a fresh install. ``matrix`` is overwritten; ``rhs`` becomes ``x``.
+
+    Returns:
+        False if the matrix is singular or not finite (``rhs`` is then meaningless).
+    """
+    size = rhs.shape[0]
+    for col in range(size):
+        pivot_row, largest = col, abs(matrix[col, col])
+        for r in range(col + 1, size):
+            if abs(matrix[r, col]) > largest:
+                pivot_row, largest = r, abs(matrix[r, col])
+        if not largest > 0.0:        # zero or NaN
+            return False
+        if pivot_row != col:
+            for c in range(col, size):
+                matrix[col, c], matrix[pivot_row, c] = matrix[pivot_row, c], matrix[col, c]
+            rhs[col], rhs[pivot_row] = rhs[pivot_row], rhs[col]
+        for r in range(col + 1, size):
+            factor = matrix[r, col] / matrix[col, col]
+            if factor != 0.0:
+                for c in range(col + 1, size):
+                    matrix[r, c] -= factor * matrix[col, c]
+                rhs[r] -= factor * rhs[col]
+    for r in range(size - 1, -1, -1):
+        acc = rhs[r]
+        for c in range(r + 1, size):
+            acc -= matrix[r, c] * rhs[c]
+        rhs[r] = acc / matrix[r, r]
+    return True
+
+
+@njit(cache=True)
 def _unconstrained(qp):  # pragma: no cover - compiled
     """The unconstrained minimiser ``dq = -H^-1 g_t, ds = 0`` into ``qp.tilt_step``.
 
-    ``H`` is positive definite (damping on its diagonal), so a Cholesky factorisation
-    solves it; were it not, the step is NaN and infeasible, and OSQP takes over.
+    ``H`` is positive definite (damping on its diagonal); were it singular or not finite,
+    the step is NaN and infeasible, and OSQP takes over.
 
     Returns:
         Whether ``(dq, 0)`` satisfies every row (it is then the QP's solution).
     """
     nt = qp.tilt_step.shape[0]
     step = qp.tilt_step
-    try:
-        lower_factor = np.linalg.cholesky(qp.cost_matrix[:nt, :nt])
-    except Exception:   # numba's LinAlgError (not positive definite)
-        step[:] = np.nan
+    hessian = np.empty((nt, nt))
+    for i in range(nt):
+        for j in range(nt):
+            hessian[i, j] = qp.cost_matrix[i, j]
+        step[i] = -qp.gradient[i]
+    if not _solve_in_place(hessian, step):
+        for i in range(nt):
+            step[i] = np.nan
         return False
-    for i in range(nt):           # forward substitution: L z = -g
-        acc = -qp.gradient[i]
-        for j in range(i):
-            acc -= lower_factor[i, j] * step[j]
-        step[i] = acc / lower_factor[i, i]
-    for i in range(nt - 1, -1, -1):   # back substitution: L^T dq = z
-        acc = step[i]
-        for j in range(i + 1, nt):
-            acc -= lower_factor[j, i] * step[j]
-        step[i] = acc / lower_factor[i, i]
     x = np.zeros(qp.gradient.shape[0])
-    x[:nt] = step
+    for i in range(nt):
+        x[i] = step[i]
     return _satisfies_rows(x, qp, 0.0)
 
 
@@ -610,8 +647,10 @@ def refine_active_set(values, n, duals, x_out):  # pragma: no cover - compiled
     size = nx + m
     kkt = np.zeros((size, size))
     rhs = np.zeros(size)
-    kkt[:nx, :nx] = qp.cost_matrix
-    rhs[:nx] = -qp.gradient
+    for i in range(nx):
+        for j in range(nx):
+            kkt[i, j] = qp.cost_matrix[i, j]
+        rhs[i] = -qp.gradient[i]
     for a in range(m):
         r = active[a]
         kkt_row = nx + a
@@ -627,14 +666,17 @@ def refine_active_set(values, n, duals, x_out):  # pragma: no cover - compiled
                 kkt[kkt_row, columns[c]] = coefficients[c]
                 kkt[columns[c], kkt_row] = coefficients[c]
         rhs[kkt_row] = qp.upper[r] if at_upper[a] else qp.lower[r]
-    solution = np.linalg.solve(kkt, rhs)
+    if not _solve_in_place(kkt, rhs):   # a degenerate active set (dependent rows)
+        return False
+    solution = rhs
     for a in range(m):
         multiplier = solution[nx + a]
         if (not at_upper[a] and multiplier > 1e-12) or (at_upper[a] and multiplier < -1e-12):
             return False
     if not _satisfies_rows(solution[:nx], qp, 1e-9):
         return False
-    x_out[:] = solution[:nx]
+    for i in range(nx):
+        x_out[i] = solution[i]
     return True
 
 
