@@ -156,26 +156,27 @@ class Resolver:
         lim = cfg.limits
         self.load = LoadRule(chain, self.ff, math.radians(lim.max_gravity_sag_deg))
         self.qp = ResolverQP(n, qp_settings or QPSettings())
-        self._tilt_lo = chain.tilt_limits_rad[:, :, 0].copy()
-        self._tilt_hi = chain.tilt_limits_rad[:, :, 1].copy()
-        self._s_lo = chain.p_agr_range_bar[:, 0].copy()
-        self._s_hi = chain.p_agr_range_bar[:, 1].copy()
+        self._tilt_lower_rad = chain.tilt_limits_rad[:, :, 0].copy()
+        self._tilt_upper_rad = chain.tilt_limits_rad[:, :, 1].copy()
+        self._stiffness_lower_bar = chain.p_agr_range_bar[:, 0].copy()
+        self._stiffness_upper_bar = chain.p_agr_range_bar[:, 1].copy()
         max_bar = np.array([min(lim.pressure_max_bar, p.pressure_max_bar)
                             for p in chain.profiles])
-        self._p_lo = np.full((n, 3), lim.pressure_min_bar)
-        self._p_hi = np.repeat(max_bar[:, None], 3, axis=1)
-        self._band = band_records(self._tilt_lo, self._tilt_hi, self._s_hi, self._p_lo,
-                                  self._p_hi)
+        self._pressure_lower_bar = np.full((n, 3), lim.pressure_min_bar)
+        self._pressure_upper_bar = np.repeat(max_bar[:, None], 3, axis=1)
+        self._band = band_records(self._tilt_lower_rad, self._tilt_upper_rad,
+                                  self._stiffness_upper_bar, self._pressure_lower_bar,
+                                  self._pressure_upper_bar)
         self._limits = StepLimits(self._band, math.radians(lim.max_step_tilt_deg),
                                   float(lim.max_step_stiffness_bar))
         w = cfg.weights
-        self._w_pos, self._w_ori = w.position_per_m, w.orientation_per_rad
-        self._w_post2 = w.posture_per_rad ** 2
-        self._c_s = w.stiffness_step
-        self._reg = w.regularisation
+        self._position_weight, self._orientation_weight = w.position_per_m, w.orientation_per_rad
+        self._posture_weight_squared = w.posture_per_rad ** 2
+        self._stiffness_step_cost = w.stiffness_step
+        self._regularisation = w.regularisation
         self._damping = w.damping
-        self._tol_pos = cfg.position_tolerance_mm * 1e-3
-        self._tol_ori = math.radians(cfg.orientation_tolerance_deg)
+        self._position_tolerance_m = cfg.position_tolerance_mm * 1e-3
+        self._orientation_tolerance_rad = math.radians(cfg.orientation_tolerance_deg)
         self._restart_spread = cfg.restart_spread
         self._restart_below_m = cfg.restart_below_mm * 1e-3
         self._restart_below_rad = math.radians(cfg.restart_below_deg)
@@ -198,7 +199,7 @@ class Resolver:
     @property
     def pressure_band_bar(self) -> tuple[np.ndarray, np.ndarray]:
         """Lowest and highest allowed bellows pressure, each ``(N, 3)`` [bar]."""
-        return self._p_lo.copy(), self._p_hi.copy()
+        return self._pressure_lower_bar.copy(), self._pressure_upper_bar.copy()
 
     def minimum_stiffness_bar(self, tilts_rad: np.ndarray) -> np.ndarray:
         """Load-dependent minimum ``P_agr`` ``(N,)`` at the given tilts [bar].
@@ -225,7 +226,8 @@ class Resolver:
         return q, self._data.oMf[frame], jac[:, self._q_of_tilt]
 
     def _pressure_violation(self, pressures: np.ndarray) -> np.ndarray:
-        return np.maximum(pressures - self._p_hi, self._p_lo - pressures)
+        return np.maximum(pressures - self._pressure_upper_bar,
+                          self._pressure_lower_bar - pressures)
 
     def _feasible_stiffness(self, tilts: np.ndarray, wanted: np.ndarray) -> np.ndarray | None:
         """Per module the feasible ``P_agr`` nearest ``wanted`` at ``tilts``, or None."""
@@ -236,7 +238,8 @@ class Resolver:
             t = np.repeat(tilts[k:k + 1], levels.size, axis=0)
             ff = StackedFeedForward([self.chain.feedforward[k]] * levels.size)
             p = ff.pressures(t, levels)
-            ok = np.all((p >= self._p_lo[k]) & (p <= self._p_hi[k]), axis=1)
+            ok = np.all((p >= self._pressure_lower_bar[k]) & (p <= self._pressure_upper_bar[k]),
+                        axis=1)
             if not ok.any():
                 return None
             levels = levels[ok]
@@ -248,7 +251,7 @@ class Resolver:
         """The start clipped into the boxes, and which modules leave the band (None: none)."""
         clipped = _Iterate(np.array(tilts, dtype=float), np.array(stiffness, dtype=float))
         excess = np.empty((self.module_count, 3))
-        if clip_into_band(self.ff.records, self._band, self._s_lo, clipped.tilts,
+        if clip_into_band(self.ff.records, self._band, self._stiffness_lower_bar, clipped.tilts,
                           clipped.stiffness, excess) > 0.0:
             return clipped, np.any(excess > 0.0, axis=1)
         return clipped, None
@@ -276,8 +279,9 @@ class Resolver:
             f"tilt for modules {list(np.flatnonzero(bad) + 1)}; check the feed-forward models")
 
     def _weights(self, goal: Goal, rows_position: np.ndarray) -> np.ndarray:
-        wp = self._w_pos if goal.position_weight_per_m is None else goal.position_weight_per_m
-        wo = self._w_ori if goal.orientation_weight_per_rad is None \
+        wp = self._position_weight if goal.position_weight_per_m is None \
+            else goal.position_weight_per_m
+        wo = self._orientation_weight if goal.orientation_weight_per_rad is None \
             else goal.orientation_weight_per_rad
         return np.where(rows_position, wp, wo)
 
@@ -291,7 +295,7 @@ class Resolver:
 
     def _merit(self, weighted_error: np.ndarray, tilts: np.ndarray) -> float:
         t = tilts.reshape(-1)
-        return float(weighted_error @ weighted_error + self._w_post2 * (t @ t))
+        return float(weighted_error @ weighted_error + self._posture_weight_squared * (t @ t))
 
     def _stiffness_floor(self, minimum: np.ndarray, floor: np.ndarray,
                          stiffness: np.ndarray) -> tuple[np.ndarray, bool]:
@@ -301,7 +305,8 @@ class Resolver:
             A new ``(N,)`` floor [bar] and whether every ``P_agr`` is on or above it.
         """
         new_floor = np.empty(self.module_count)
-        held = load_floor(minimum, floor, self._s_hi, stiffness, _LOAD_TOL_BAR, new_floor)
+        held = load_floor(minimum, floor, self._stiffness_upper_bar, stiffness, _LOAD_TOL_BAR,
+                          new_floor)
         return new_floor, held
 
     def _toward_preference(self, tilts: np.ndarray, stiffness: np.ndarray, wanted: np.ndarray,
@@ -359,7 +364,8 @@ class Resolver:
                                                         and np.all(np.isfinite(s0))):
             raise GoalError(f"initial tilts need {2 * n} and stiffness {n} finite values")
         current = self._start(tilts0.reshape(n, 2), s0)
-        preferred_in_range = np.clip(preferred, self._s_lo, self._s_hi)
+        preferred_in_range = np.clip(preferred, self._stiffness_lower_bar,
+                                     self._stiffness_upper_bar)
 
         self.qp.reset_warm_start()
         solves0, failures, iterations, stalls, restarts = self.qp.solves, 0, 0, 0, 0
@@ -368,7 +374,7 @@ class Resolver:
         taken: _TakenStep | None = None
         best: _LocalMinimum | None = None
         run_best = math.inf
-        stiffness_floor = self._s_lo
+        stiffness_floor = self._stiffness_lower_bar
         goal_weights: np.ndarray | None = None
         max_iter = self.settings.max_iterations
         while True:
@@ -402,7 +408,8 @@ class Resolver:
             stiffness_floor, load_ok = self._stiffness_floor(minimum, stiffness_floor,
                                                              current.stiffness)
             pos_err, ori_err = term.position_error_m, term.orientation_error_rad
-            met = pos_err <= self._tol_pos and (ori_err is None or ori_err <= self._tol_ori)
+            met = pos_err <= self._position_tolerance_m and (
+                ori_err is None or ori_err <= self._orientation_tolerance_rad)
             stuck = (load_ok and stalls >= 4) or damping.exhausted
             if (load_ok and met) or iterations >= max_iter or stuck:
                 near = (pos_err <= self._restart_below_m and (
@@ -422,7 +429,7 @@ class Resolver:
                 current = self._restart_point(restarts, current.stiffness)
                 damping, taken, stalls = LevenbergMarquardt(self._damping), None, 0
                 run_best = math.inf
-                stiffness_floor = self._s_lo
+                stiffness_floor = self._stiffness_lower_bar
                 continue
             iterations += 1
             if damping.mu is None:
@@ -438,7 +445,7 @@ class Resolver:
             proposal, predicted = step
             proposal.stiffness = self._toward_preference(
                 proposal.tilts, proposal.stiffness, preferred_in_range, stiffness_floor,
-                self._s_hi)
+                self._stiffness_upper_bar)
             # A step that raised P_agr to the load minimum restores feasibility: the bellows
             # band at the higher P_agr may force tilts away from the goal, so it is not
             # judged by the merit.
@@ -453,7 +460,7 @@ class Resolver:
         # band allows at the final tilts (the goal does not depend on P_agr).
         current.stiffness = self._toward_preference(current.tilts, current.stiffness,
                                                     preferred_in_range, stiffness_floor,
-                                                    self._s_hi)
+                                                    self._stiffness_upper_bar)
         return self._result(_Outcome(
             goal, current, preferred, pos_err, ori_err, met, iterations,
             self.qp.solves - solves0, self.qp.unconstrained_steps - shortcuts0, failures,
@@ -465,9 +472,9 @@ class Resolver:
         Kicks around the minimum fall back into it, so the start is drawn from the inner
         part of the box, the whole box or a corner (for limit-bound solutions), in turn.
         """
-        u = np.random.default_rng(restarts).uniform(-1.0, 1.0, self._tilt_lo.shape)
-        mid = 0.5 * (self._tilt_hi + self._tilt_lo)
-        half = 0.5 * (self._tilt_hi - self._tilt_lo)
+        u = np.random.default_rng(restarts).uniform(-1.0, 1.0, self._tilt_lower_rad.shape)
+        mid = 0.5 * (self._tilt_upper_rad + self._tilt_lower_rad)
+        half = 0.5 * (self._tilt_upper_rad - self._tilt_lower_rad)
         if restarts % 3 == 0:
             u, spread = np.sign(u), 0.9
         else:
@@ -492,9 +499,10 @@ class Resolver:
         margin = self._margin
         margin[:] = 0.0
         start = StepStart(iterate.tilts, iterate.stiffness, stiffness_floor, margin)
-        added = qp.linearise_and_fill(self.ff.records, goal,
-                                      CostWeights(mu, self._reg, self._w_post2, self._c_s),
-                                      start, self._limits)
+        weights = CostWeights(damping=mu, regularisation=self._regularisation,
+                              posture_squared=self._posture_weight_squared,
+                              stiffness_step=self._stiffness_step_cost)
+        added = qp.linearise_and_fill(self.ff.records, goal, weights, start, self._limits)
         tilt_gradient = qp.tilt_gradient()
         violation = self._violation
         proposal = _Iterate(np.empty((n, 2)), np.empty(n))
@@ -517,7 +525,7 @@ class Resolver:
         # (the tilt block minus the damping and regularisation is J_w^T J_w + w_post^2 I).
         tilt_block = qp.tilt_block()
         predicted = -float(2.0 * tilt_gradient @ dq + dq @ tilt_block @ dq
-                           - (added - self._w_post2) * (dq @ dq))
+                           - (added - self._posture_weight_squared) * (dq @ dq))
         return proposal, predicted
 
     def _backtrack(self, iterate: _Iterate, proposal: _Iterate) -> _Iterate:
