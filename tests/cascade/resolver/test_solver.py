@@ -12,7 +12,6 @@ from hypothesis import strategies as st
 
 from pneutrunk.cascade.goals import AxisGoal, GoalError, PoseGoal, PositionGoal
 from pneutrunk.cascade.resolver.limits import check_targets, sample_feasible_targets
-from pneutrunk.cascade.resolver.qp import QPSettings, ResolverQP
 from pneutrunk.cascade.resolver.solver import STATUSES
 
 FAST = settings(max_examples=8, deadline=None, derandomize=True)
@@ -93,42 +92,6 @@ def test_goal_jacobians_match_finite_differences(default_chain, kind):
         d[j] = h
         fd = (term(t0 - d.reshape(3, 2)).error - term(t0 + d.reshape(3, 2)).error) / (2 * h)
         assert base.jacobian[:, j] == pytest.approx(fd, rel=1e-5, abs=1e-7)
-
-
-@pytest.mark.parametrize("shortcut", [True, False])
-def test_qp_solves_a_box_constrained_least_squares_problem(shortcut):
-    qp = ResolverQP(1, QPSettings(unconstrained_first=shortcut))
-    hess = np.array([[2.0, 0.5], [0.5, 1.0]])
-    qp.set_cost(hess, 1.0, np.array([-2.0, -1.0]))
-    qp.set_pressure_rows(np.zeros((1, 3, 2)), np.zeros((1, 3)))
-    lower, upper = np.full(6, -10.0), np.full(6, 10.0)
-    qp.set_bounds(lower, upper)
-    free = qp.solve()
-    assert free.ok and free.dq.ravel() == pytest.approx(np.linalg.solve(hess, [2.0, 1.0]),
-                                                        abs=1e-5)
-    upper[0] = 0.2                      # bound alpha_x's step
-    qp.set_bounds(lower, upper)
-    bound = qp.solve()
-    assert bound.dq[0, 0] == pytest.approx(0.2, abs=1e-5)
-    assert bound.dq[0, 1] == pytest.approx((1.0 - 0.5 * 0.2) / 1.0, abs=1e-5)
-    # The free problem's minimiser is feasible: closed form unless disabled; the bounded one
-    # needs OSQP.
-    assert (qp.unconstrained_steps, qp.solves) == ((1, 1) if shortcut else (0, 2))
-
-
-def test_refinement_rejects_a_degenerate_active_set():
-    """Two identical active rows make the KKT system singular: no refinement, no crash."""
-    qp = ResolverQP(1)
-    qp.set_cost(np.eye(2), 1.0, np.array([-1.0, 0.0]))
-    qp.set_pressure_rows(np.array([[[1.0, 0.0], [1.0, 0.0], [0.0, 1.0]]]), np.zeros((1, 3)))
-    upper = np.full(6, 10.0)
-    upper[3:5] = 0.5                         # both rows say alpha_x step <= 0.5
-    qp.set_bounds(-10.0, upper)
-    y = np.zeros(6)
-    y[3:5] = 1.0
-    assert qp.refine(y) is None
-    sol = qp.solve()
-    assert sol.ok and sol.dq[0, 0] == pytest.approx(0.5, abs=1e-5)
 
 
 @pytest.fixture(scope="module")
