@@ -108,3 +108,16 @@ def test_default_model_loads_with_provenance():
     assert model.provenance["source_sha256"]
     lo, hi = model.validity.p_agr_range_bar
     assert 3.6 <= lo < hi <= 15.0
+
+
+def test_pressures_match_the_numpy_reference_of_equation_10(model):
+    """Reference: powers of s, coefficients by einsum, the six surface terms by a dot."""
+    rng = np.random.default_rng(5)
+    ax, ay = rng.uniform(-10, 10, size=(2, 9))
+    pa = rng.uniform(4.0, 14.0, size=9)
+    s = (pa - model.p_agr_centre_bar) / model.p_agr_half_span_bar
+    surface = np.einsum("bjk,qk->qbj", model.coefficients, s[:, None] ** np.arange(8))
+    terms = np.stack([np.ones_like(ax), ax, ay, ax * ax, ax * ay, ay * ay], axis=-1)
+    expected = np.einsum("qbj,qj->qb", surface, terms)
+    np.testing.assert_allclose(model.pressures_bar(ax, ay, pa), expected, rtol=1e-12,
+                               atol=1e-12)
