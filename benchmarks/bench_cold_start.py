@@ -8,7 +8,8 @@ prints (stdout and stderr merged, progress-bar redraws included) is timestamped 
 process start.
 
 Run: ``python benchmarks/bench_cold_start.py [ROOT] [--source head|worktree] [--warm 1]
-[--serial] [--json] [--lines] [--keep]``. ``ROOT`` is the repository root (default: this file's
+[--serial] [--json] [--lines] [--keep]`` or ``python benchmarks/bench_cold_start.py
+--kernels``. ``ROOT`` is the repository root (default: this file's
 parent's parent). ``--source head`` clones the committed ``HEAD``; ``--source worktree``
 copies the tracked and untracked-but-not-ignored files as they are on disk (to measure
 uncommitted work). Prints, per run, the time to the first goal reached (the progress bar
@@ -17,6 +18,12 @@ leaving 0/N), the time of the first-run compile notice if one was printed, and t
 compile of :mod:`pneutrunk.cascade.warmup` switched off, the peer to compare the cold run
 with in the same process. Wall-clock figures on a shared machine are noisy: repeat and
 compare medians.
+
+``--kernels`` runs ``cascade demo --no-viz`` of the installed tree once in a child process
+with an empty temporary Numba cache and the background compile off, and prints every
+project kernel Numba compiled: when the compilation started, its time including the
+kernels it pulled in [s] (top-level calls only), and how many specialisations
+(signatures) it got; a kernel with several signatures compiles several times.
 """
 
 from __future__ import annotations
@@ -141,6 +148,51 @@ def bench(root: Path, source: str, warm_runs: int, serial: bool, keep: bool) -> 
             shutil.rmtree(tmp, ignore_errors=True)
 
 
+def kernel_compiles() -> None:
+    """In this process: run the demo, then print the compile table (see ``--kernels``)."""
+    import gc
+
+    from numba.core import event
+    from numba.core.registry import CPUDispatcher
+
+    t0 = time.perf_counter()
+    open_compiles: list[tuple[str, float]] = []
+    top_level: list[tuple[float, float, str]] = []
+
+    class Recorder(event.Listener):
+        def on_start(self, ev: event.Event) -> None:
+            func = ev.data["dispatcher"].py_func
+            open_compiles.append((f"{func.__module__}.{func.__qualname__}",
+                                  time.perf_counter()))
+
+        def on_end(self, ev: event.Event) -> None:
+            name, start = open_compiles.pop()
+            if not open_compiles:
+                top_level.append((start - t0, time.perf_counter() - start, name))
+
+    event.register("numba:compile", Recorder())
+    from pneutrunk.cascade.cli import main as cascade_main
+
+    with open(os.devnull, "w") as sink:
+        stdout, sys.stdout = sys.stdout, sink
+        try:
+            cascade_main(["demo", "--no-viz", "--json"])
+        finally:
+            sys.stdout = stdout
+    total = time.perf_counter() - t0
+    signatures = {f"{d.py_func.__module__}.{d.py_func.__qualname__}": len(d.signatures)
+                  for d in gc.get_objects() if isinstance(d, CPUDispatcher)}
+    print(f"demo {total:.1f} s, of which top-level compilation "
+          f"{sum(t[1] for t in top_level):.1f} s")
+    print("start [s]  compile [s]  kernel (top-level call)")
+    for start, took, name in top_level:
+        print(f"{start:9.2f}  {took:11.2f}  {name}")
+    print("specialisations  kernel (project kernels with more than one)")
+    for name, count in sorted(signatures.items()):
+        if count > 1 and name.startswith("pneutrunk."):
+            print(f"{count:15d}  {name}")
+
+
 def _fmt(value: float | None) -> str:
     return "-" if value is None else f"{value:.2f}"
 
@@ -157,7 +209,19 @@ def main() -> None:
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--lines", action="store_true", help="print every timestamped line")
     parser.add_argument("--keep", action="store_true", help="keep the temporary directory")
+    parser.add_argument("--kernels", action="store_true",
+                        help="per-kernel compile table of the installed tree instead")
+    parser.add_argument("--kernels-here", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.kernels_here:
+        kernel_compiles()
+        return
+    if args.kernels:
+        with tempfile.TemporaryDirectory(prefix="pneutrunk-kernels-") as tmp:
+            env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_")}
+            env.update(NUMBA_CACHE_DIR=tmp, PNEUTRUNK_BACKGROUND_COMPILE="0")
+            subprocess.run([sys.executable, __file__, "--kernels-here"], env=env, check=True)
+        return
     result = bench(args.root.resolve(), args.source, args.warm, args.serial, args.keep)
     if args.json:
         for run in result["runs"]:
