@@ -310,6 +310,12 @@ class Chain:
         """Configure and activate every module (each gets its safe command first)."""
         if self._started:
             return
+        # The resolver's first solve pays one-off costs (Numba dispatch, OSQP set-up) of
+        # up to ~0.1 s: pay them before any module is live, not inside a control cycle
+        # where they would trip the watchdog.
+        self.resolver.solve(PoseGoal.from_se3(self.tip_pose(self.reference_tilts_rad)),
+                            initial_tilts_rad=self.reference_tilts_rad,
+                            initial_stiffness_bar=self.stiffness_target_bar)
         for m in self.modules:
             m.configure()
             m.activate()

@@ -158,12 +158,30 @@ def test_a_hardware_adapter_drops_in() -> None:
     config = ChainConfig(name="hw", module_count=1)
     sim = SimulatedChain(Chain(config).built.model, seed=4)
     hardware = WallClockTwin(sim)
-    with Chain(config, adapters=[hardware]) as chain:
+    model = Chain(config).built.model
+    goal_tilts_rad = np.radians([[3.0, -2.0]])
+
+    def tilt_space_path(start, goal, duration_s):
+        # Every sample is a pose the one module can take. (A 6-D SE3 path between two poses
+        # of a 2-DOF chain leaves its reachable set, and each such sample costs the resolver
+        # its full restart search, which on a slow machine outlasts the 0.1 s watchdog.)
+        class Reference:
+            def __init__(self) -> None:
+                self.duration_s = duration_s
+
+            def __call__(self, t_s: float) -> PoseGoal:
+                s = min(max(t_s / duration_s, 0.0), 1.0)
+                return PoseGoal.from_se3(model.tip_pose(s * goal_tilts_rad))
+
+        return Reference()
+
+    with Chain(config, adapters=[hardware],
+               options=RuntimeOptions(path_planner=tilt_space_path)) as chain:
         assert chain.sim is None and chain.realtime
         t0 = time.monotonic()
         chain.run(0.6)
         elapsed = time.monotonic() - t0
-        goal = PoseGoal.from_se3(chain.built.model.tip_pose(np.radians([[3.0, -2.0]])))
+        goal = PoseGoal.from_se3(model.tip_pose(goal_tilts_rad))
         outcome = chain.move_to(goal, timeout_s=6.0)
     assert elapsed >= 0.55  # paced to the wall clock
     assert outcome.faults == () and outcome.position_err_mm < 2.0
