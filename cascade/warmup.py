@@ -9,14 +9,19 @@ first run bearable:
   which Numba raises only when a kernel is *not* found in its cache (a cache miss), just
   before it compiles. The first such event for a project kernel prints one line on
   stderr; a run whose kernels are all cached prints nothing.
-* **The second core.** On that first event :class:`KernelWarmup` also starts a child
-  process (``python -m pneutrunk.cascade.warmup``) that resolves the demo's goals on the
-  same chain, so the resolver's kernels compile into Numba's on-disk cache while this
-  process builds the chain and compiles the twin's and controllers' kernels. Before each
-  goal the caller waits (:meth:`KernelWarmup.wait_for_goal`) until the child has resolved
-  the same goal, so this process loads the resolver's kernels from the cache instead of
-  compiling them a second time. Numba writes cache files atomically, so a reader never
-  sees half a file; a kernel the child did not reach is simply compiled here.
+* **The second core (opt-in).** With ``PNEUTRUNK_BACKGROUND_COMPILE=1``, the first such
+  event also starts a child process (``python -m pneutrunk.cascade.warmup``) that resolves
+  the demo's goals on the same chain, so the resolver's kernels compile into Numba's
+  on-disk cache while this process builds the chain and compiles the twin's and
+  controllers' kernels. Before each goal the caller waits
+  (:meth:`KernelWarmup.wait_for_goal`) until the child has resolved the same goal, so this
+  process loads the resolver's kernels from the cache instead of compiling them again.
+  Numba writes cache files atomically; a kernel the child did not reach is compiled here.
+  It is off by default because it did not pay on the shared 2-core machine: the
+  resolver's kernels are about three quarters of the compile time and one of them
+  (``prepare_step``) alone about 40 %, so the child is the critical path, and it also
+  repeats the chain build's kernels. Measured with ``benchmarks/bench_cold_start.py``:
+  first goal 0.83x and 0.87x of the serial run under heavy load, 1.12x at light load.
 
 The child's stdout carries one line per resolved goal (``goal <index>``), then ``done``;
 anything it fails at only costs time, never correctness.
@@ -41,13 +46,13 @@ PROJECT_PACKAGE = "pneutrunk."
 TYPICAL_COMPILE_S = 15
 #: A child that has not resolved a goal by then is left to finish alone [s].
 WAIT_LIMIT_S = 60.0
-#: Set to ``0`` to compile everything in the calling process (e.g. to measure it).
+#: Set to ``1`` to compile the resolver's kernels in a child process (see above).
 BACKGROUND_VARIABLE = "PNEUTRUNK_BACKGROUND_COMPILE"
 
 
 def background_wanted() -> bool:
-    """Whether a second core is there and the user did not switch the child off."""
-    return (os.cpu_count() or 1) > 1 and os.environ.get(BACKGROUND_VARIABLE, "1") != "0"
+    """Whether the user asked for the child and a second core is there."""
+    return os.environ.get(BACKGROUND_VARIABLE, "0") == "1" and (os.cpu_count() or 1) > 1
 
 
 def compile_notice(estimate_s: float = TYPICAL_COMPILE_S) -> str:

@@ -74,7 +74,7 @@ def run_demo_command(args: argparse.Namespace) -> int:
 
     exit_on_sigterm()
     config = load_chain_config(args.config)
-    # Says so if kernels compile (first run), and compiles the resolver's on the other core.
+    # Says so if kernels compile (first run); PNEUTRUNK_BACKGROUND_COMPILE=1 adds a child.
     warmup = KernelWarmup(args.config, command_name="cascade demo").start()
     viewer = None
     if not args.no_viz or args.record is not None:

@@ -90,10 +90,12 @@ def test_without_a_child_waiting_is_a_no_op() -> None:
 
 
 def test_background_switch(monkeypatch) -> None:
-    monkeypatch.setenv(warmup.BACKGROUND_VARIABLE, "0")
-    assert not warmup.background_wanted()
+    monkeypatch.delenv(warmup.BACKGROUND_VARIABLE, raising=False)
+    assert not warmup.background_wanted()  # off by default
     assert not KernelWarmup().background
     monkeypatch.setenv(warmup.BACKGROUND_VARIABLE, "1")
+    monkeypatch.setattr(warmup.os, "cpu_count", lambda: 2)
+    assert warmup.background_wanted()
     monkeypatch.setattr(warmup.os, "cpu_count", lambda: 1)
     assert not warmup.background_wanted()
 
