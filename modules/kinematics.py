@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
+from numba.extending import register_jitable
 
 from pneutrunk.modules.errors import InvalidInputError
 from pneutrunk.modules.profile.parameters import ModuleProfile
@@ -71,7 +72,7 @@ def geometry_records(profiles: Sequence[ModuleProfile]) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@register_jitable
 def top_point_in_base(module, i, sx, cx, sy, cy):  # pragma: no cover - compiled
     """``H_t b_i`` of bellows ``i`` in the base frame [m], and the Rx-rotated ``(y, z)``.
 
@@ -95,7 +96,7 @@ def top_point_in_base(module, i, sx, cx, sy, cy):  # pragma: no cover - compiled
             rx_z)
 
 
-@njit(cache=True)
+@njit(cache=True)  # shared by several kernels: compiled once
 def bellows_length_and_jacobian(module, i, sx, cx, sy, cy):  # pragma: no cover - compiled
     """Eq. 1 for bellows ``i``: length ``l_i`` [m] and ``dl_i/d(alpha_x, alpha_y)`` [m/rad].
 

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
+from numba.extending import register_jitable
 
 from pneutrunk.modules.calibration.feedforward import (
     FeedForwardModel,
@@ -169,7 +170,7 @@ def ff_evaluate(models, tilts, p_agr, with_derivatives, p_out, dt_out,
                     ax, ay)
 
 
-@njit(cache=True)
+@register_jitable
 def nan_max(a, b):  # pragma: no cover - compiled
     """``np.maximum`` of two floats (NaN propagates), so fused kernels match NumPy."""
     if a != a:
@@ -179,7 +180,7 @@ def nan_max(a, b):  # pragma: no cover - compiled
     return a if a >= b else b
 
 
-@njit(cache=True)
+@register_jitable
 def nan_min(a, b):  # pragma: no cover - compiled
     """``np.minimum`` of two floats (NaN propagates)."""
     if a != a:
@@ -189,7 +190,7 @@ def nan_min(a, b):  # pragma: no cover - compiled
     return a if a <= b else b
 
 
-@njit(cache=True)
+@register_jitable
 def band_excess(models, band, m, tilt_x, tilt_y, stiffness, excess_out
                 ):  # pragma: no cover - compiled
     """How far each bellows pressure of module ``m`` leaves its band (``<= 0`` inside) [bar].

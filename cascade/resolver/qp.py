@@ -41,6 +41,7 @@ from typing import NamedTuple
 import numpy as np
 import osqp
 from numba import njit
+from numba.extending import register_jitable
 from scipy import sparse
 
 from pneutrunk.cascade.resolver.feedforward import ff_evaluate
@@ -242,6 +243,8 @@ class ResolverQP:
         self._matrices_changed = True
         self._solved_since_reset = False
         self._unconstrained_feasible: bool | None = None
+        # Whether arrays.tilt_step is the minimiser of the current cost.
+        self._step_current = False
         self.solves = 0
         self.unconstrained_steps = 0
         self.refined = 0
@@ -268,12 +271,14 @@ class ResolverQP:
         added, self._unconstrained_feasible = prepare_step(feedforward, goal, weights, start,
                                                            limits, self._values)
         self._matrices_changed = True
+        self._step_current = True
         return added
 
     def refill_bounds(self, start: StepStart, limits: StepLimits) -> None:
         """Rewrite the bounds only (after a change of ``start.pressure_margin_bar``)."""
-        fill_bounds(start, limits, self._values)
-        self._unconstrained_feasible = None
+        feasible = fill_bounds(start, limits, self._values)
+        # The stored minimiser is still that of the cost unless set_cost replaced it.
+        self._unconstrained_feasible = feasible if self._step_current else None
 
     def set_cost(self, tilt_hessian: np.ndarray, stiffness_curvature: float,
                  tilt_gradient: np.ndarray) -> None:
@@ -295,6 +300,7 @@ class ResolverQP:
         a.gradient[nt:] = 0.0
         self._matrices_changed = True
         self._unconstrained_feasible = None
+        self._step_current = False
 
     def set_pressure_rows(self, dp_dtilt: np.ndarray, dp_dstiffness: np.ndarray) -> None:
         """Set the linearised pressure rows' coefficients directly.
@@ -387,6 +393,7 @@ class ResolverQP:
         """Whether the unconstrained minimiser (in ``arrays.tilt_step``) is feasible."""
         if self._unconstrained_feasible is None:   # values written since the last check
             self._unconstrained_feasible = unconstrained_step(self._values, self.module_count)
+            self._step_current = True
         return self._unconstrained_feasible
 
     def _set_tolerances(self, eps_abs: float, eps_rel: float) -> None:
@@ -417,7 +424,7 @@ def _usable(status_value: int, x: np.ndarray | None) -> bool:
 # -- compiled kernels --
 
 
-@njit(cache=True)
+@register_jitable
 def _offsets(n):  # pragma: no cover - compiled
     """Where each field of :class:`QPArrays` starts in the buffer, in order, then its end."""
     nt, nx = 2 * n, 3 * n
@@ -439,7 +446,7 @@ def qp_buffer_size(n: int) -> int:
     return int(_offsets(n)[-1])
 
 
-@njit(cache=True)
+@register_jitable
 def qp_views(values, n):  # pragma: no cover - compiled
     """The named views of an ``n``-module QP's value buffer: its one layout definition.
 
@@ -464,13 +471,13 @@ def qp_views(values, n):  # pragma: no cover - compiled
         tilt_step=values[o[8]:o[9]])
 
 
-@njit(cache=True)
+@register_jitable
 def _pressure_row(n, k, b):  # pragma: no cover - compiled
     """Row of the pressure of module ``k``, bellows ``b`` (of ``n`` modules)."""
     return 3 * n + 3 * k + b
 
 
-@njit(cache=True)
+@register_jitable
 def _box_step(lower_limit, upper_limit, value, max_step):  # pragma: no cover - compiled
     """Bounds of a step from ``value`` inside ``[lower_limit, upper_limit]`` and ``max_step``."""
     low = min(max(lower_limit - value, -max_step), max_step)
@@ -489,6 +496,10 @@ def fill_bounds(start, limits, values):  # pragma: no cover - compiled
         start: :class:`StepStart`.
         limits: :class:`StepLimits`.
         values: The QP's value buffer (see :func:`qp_views`): the bounds are written.
+
+    Returns:
+        Whether the stored unconstrained minimiser ``(qp.tilt_step, 0)`` satisfies every
+        row under the new bounds (so a margin change needs no second compiled call).
     """
     n = start.stiffness_bar.shape[0]
     qp = qp_views(values, n)
@@ -508,9 +519,10 @@ def fill_bounds(start, limits, values):  # pragma: no cover - compiled
             row = _pressure_row(n, k, b)
             qp.lower[row] = min(low, high)
             qp.upper[row] = high
+    return _stored_step_is_feasible(qp)
 
 
-@njit(cache=True)
+@njit(cache=True)  # shared by several kernels: compiled once
 def _satisfies_rows(x, qp, relative_tolerance):  # pragma: no cover - compiled
     """Whether step ``x = (dq, ds)`` satisfies every row within ``tol (1 + |row|)``.
 
@@ -537,7 +549,7 @@ def _satisfies_rows(x, qp, relative_tolerance):  # pragma: no cover - compiled
     return True
 
 
-@njit(cache=True)
+@njit(cache=True)  # shared by several kernels: compiled once
 def _solve_in_place(matrix, rhs):  # pragma: no cover - compiled
     """Solve ``matrix x = rhs`` by Gaussian elimination with partial pivoting, in place.
 
@@ -574,15 +586,21 @@ def _solve_in_place(matrix, rhs):  # pragma: no cover - compiled
     return True
 
 
-@njit(cache=True)
-def _unconstrained(qp):  # pragma: no cover - compiled
+@register_jitable
+def _stored_step_is_feasible(qp):  # pragma: no cover - compiled
+    """Whether ``(qp.tilt_step, 0)`` satisfies every row (it is then the QP's solution)."""
+    x = np.zeros(qp.gradient.shape[0])
+    for i in range(qp.tilt_step.shape[0]):
+        x[i] = qp.tilt_step[i]
+    return _satisfies_rows(x, qp, 0.0)
+
+
+@register_jitable
+def _solve_unconstrained(qp):  # pragma: no cover - compiled
     """The unconstrained minimiser ``dq = -H^-1 g_t, ds = 0`` into ``qp.tilt_step``.
 
     ``H`` is positive definite (damping on its diagonal); were it singular or not finite,
     the step is NaN and infeasible, and OSQP takes over.
-
-    Returns:
-        Whether ``(dq, 0)`` satisfies every row (it is then the QP's solution).
     """
     nt = qp.tilt_step.shape[0]
     step = qp.tilt_step
@@ -594,17 +612,14 @@ def _unconstrained(qp):  # pragma: no cover - compiled
     if not _solve_in_place(hessian, step):
         for i in range(nt):
             step[i] = np.nan
-        return False
-    x = np.zeros(qp.gradient.shape[0])
-    for i in range(nt):
-        x[i] = step[i]
-    return _satisfies_rows(x, qp, 0.0)
 
 
 @njit(cache=True)
 def unconstrained_step(values, n):  # pragma: no cover - compiled
-    """:func:`_unconstrained` on the QP's value buffer (see :func:`qp_views`)."""
-    return _unconstrained(qp_views(values, n))
+    """The unconstrained minimiser into ``tilt_step`` of the QP's value buffer; feasible?"""
+    qp = qp_views(values, n)
+    _solve_unconstrained(qp)
+    return _stored_step_is_feasible(qp)
 
 
 @njit(cache=True)
@@ -680,7 +695,7 @@ def refine_active_set(values, n, duals, x_out):  # pragma: no cover - compiled
     return True
 
 
-@njit(cache=True)
+@register_jitable
 def _assemble_cost(goal, tilts, weights, qp):  # pragma: no cover - compiled
     """Cost of the resolver QP from the weighted goal error (one pass, no temporaries).
 
@@ -758,8 +773,10 @@ def prepare_step(feedforward, goal, weights, start, limits, values):  # pragma: 
     """
     n = start.stiffness_bar.shape[0]
     qp = qp_views(values, n)
-    ff_evaluate(feedforward, start.tilts_rad, start.stiffness_bar, True, qp.pressures_bar,
-                qp.dp_dtilt, qp.dp_dstiffness)
+    # A run-time True: a literal one would compile ff_evaluate a second time.
+    with_derivatives = n >= 0
+    ff_evaluate(feedforward, start.tilts_rad, start.stiffness_bar, with_derivatives,
+                qp.pressures_bar, qp.dp_dtilt, qp.dp_dstiffness)
     add = _assemble_cost(goal, start.tilts_rad.reshape(-1), weights, qp)
-    fill_bounds(start, limits, values)
-    return add, _unconstrained(qp)
+    _solve_unconstrained(qp)
+    return add, fill_bounds(start, limits, values)

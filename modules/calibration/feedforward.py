@@ -66,13 +66,13 @@ def surface_basis(ax_deg: np.ndarray, ay_deg: np.ndarray) -> np.ndarray:
     return np.stack([np.ones_like(ax), ax, ay, ax * ax, ax * ay, ay * ay], axis=-1)
 
 
-@njit(cache=True)
+@register_jitable
 def normalised_level(model, p_agr_bar):  # pragma: no cover - compiled
     """``s = (P_agr - centre) / half_span`` of one :data:`FEEDFORWARD_DTYPE` record."""
     return (p_agr_bar - model.p_agr_centre_bar) / model.p_agr_half_span_bar
 
 
-@njit(cache=True)
+@register_jitable
 def coefficient_at(model, b, j, s):  # pragma: no cover - compiled
     """Surface coefficient ``j`` of bellows ``b`` at normalised level ``s`` (Horner)."""
     c = model.coefficients
@@ -82,7 +82,7 @@ def coefficient_at(model, b, j, s):  # pragma: no cover - compiled
     return acc
 
 
-@njit(cache=True)
+@register_jitable
 def coefficient_slope(model, b, j, s):  # pragma: no cover - compiled
     """``d/dP_agr`` of :func:`coefficient_at` [1/bar]."""
     c = model.coefficients
@@ -92,7 +92,7 @@ def coefficient_slope(model, b, j, s):  # pragma: no cover - compiled
     return acc / model.p_agr_half_span_bar
 
 
-@njit(cache=True)
+@register_jitable
 def model_pressure(model, b, p_agr_bar, ax, ay):  # pragma: no cover - compiled
     """Eq. 10 pressure of bellows ``b`` [bar] at ``P_agr`` [bar] and tilts [deg]."""
     s = normalised_level(model, p_agr_bar)

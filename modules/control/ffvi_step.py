@@ -25,6 +25,7 @@ import math
 
 import numpy as np
 from numba import njit
+from numba.extending import register_jitable
 
 from pneutrunk.modules.calibration.feedforward import level_pressures
 from pneutrunk.modules.kinematics import bellows_length_and_jacobian
@@ -73,13 +74,13 @@ def output_arrays() -> tuple[np.ndarray, ...]:
             np.empty(3, dtype=np.bool_))
 
 
-@njit(cache=True)
+@register_jitable
 def _trig(alpha_deg):  # pragma: no cover - compiled
     a = alpha_deg * (math.pi / 180.0)
     return math.sin(a), math.cos(a)
 
 
-@njit(cache=True)
+@register_jitable
 def _length(module, b, tilt_x_deg, tilt_y_deg):  # pragma: no cover - compiled
     sx, cx = _trig(tilt_x_deg)
     sy, cy = _trig(tilt_y_deg)
