@@ -8,19 +8,17 @@ prints (stdout and stderr merged, progress-bar redraws included) is timestamped 
 process start.
 
 Run: ``python benchmarks/bench_cold_start.py [ROOT] [--source head|worktree] [--warm 1]
-[--background] [--json] [--lines] [--keep]`` or ``python benchmarks/bench_cold_start.py
+[--json] [--lines] [--keep]`` or ``python benchmarks/bench_cold_start.py
 --kernels``. ``ROOT`` is the repository root (default: this file's
 parent's parent). ``--source head`` clones the committed ``HEAD``; ``--source worktree``
 copies the tracked and untracked-but-not-ignored files as they are on disk (to measure
 uncommitted work). Prints, per run, the time to the first goal reached (the progress bar
 leaving 0/N), the time of the first-run compile notice if one was printed, and the total
-[s]. ``--background`` adds a ``cold-bg`` run (fresh, empty caches again) with the opt-in
-background compile of :mod:`pneutrunk.cascade.warmup` switched on, to compare with the
-cold run in the same process. Wall-clock figures on a shared machine are noisy: repeat and
+[s]. Wall-clock figures on a shared machine are noisy: repeat and
 compare medians.
 
 ``--kernels`` runs ``cascade demo --no-viz`` of the installed tree once in a child process
-with an empty temporary Numba cache and the background compile off, and prints every
+with an empty temporary Numba cache, and prints every
 project kernel Numba compiled: when the compilation started, its time including the
 kernels it pulled in [s] (top-level calls only), and how many specialisations
 (signatures) it got; a kernel with several signatures compiles several times.
@@ -113,7 +111,7 @@ def count_cache_files(*dirs: Path) -> int:
     return sum(1 for d in dirs if d.exists() for _ in d.rglob("*.nbi"))
 
 
-def bench(root: Path, source: str, warm_runs: int, background: bool, keep: bool) -> dict:
+def bench(root: Path, source: str, warm_runs: int, keep: bool) -> dict:
     """Fresh copy + venv + install in a temporary directory, then cold and warm demo runs."""
     tmp = Path(tempfile.mkdtemp(prefix="pneutrunk-cold-"))
     try:
@@ -124,19 +122,13 @@ def bench(root: Path, source: str, warm_runs: int, background: bool, keep: bool)
         env.update(XDG_CACHE_HOME=str(tmp / "xdg"), NUMBA_CACHE_DIR=str(tmp / "numba"),
                    PATH=f"{venv / 'bin'}{os.pathsep}{env.get('PATH', '')}",
                    VIRTUAL_ENV=str(venv))
-        for inherited in ("PYTHONPATH", "PYTHONDONTWRITEBYTECODE", "PYTHONHOME",
-                          "PNEUTRUNK_BACKGROUND_COMPILE"):
+        for inherited in ("PYTHONPATH", "PYTHONDONTWRITEBYTECODE", "PYTHONHOME"):
             env.pop(inherited, None)
         before = count_cache_files(tmp / "numba", repo)
         if before:
             sys.exit(f"the Numba cache is not empty before the cold run ({before} index files)")
         runs = []
-        for label in ["cold"] + ["warm"] * warm_runs + ["cold-bg"] * background:
-            if label == "cold-bg":
-                # Empty caches again, the resolver's kernels compiled in a child process.
-                env.update(XDG_CACHE_HOME=str(tmp / "xdg-bg"),
-                           NUMBA_CACHE_DIR=str(tmp / "numba-bg"),
-                           PNEUTRUNK_BACKGROUND_COMPILE="1")
+        for label in ["cold"] + ["warm"] * warm_runs:
             run = timed_run([str(venv / "bin" / "cascade"), "demo", "--no-viz"], env, tmp)
             run["label"] = label
             run["cache_index_files"] = count_cache_files(Path(env["NUMBA_CACHE_DIR"]), repo)
@@ -204,8 +196,6 @@ def main() -> None:
                         default=Path(__file__).resolve().parent.parent)
     parser.add_argument("--source", choices=("head", "worktree"), default="head")
     parser.add_argument("--warm", type=int, default=1, help="number of warm runs")
-    parser.add_argument("--background", action="store_true",
-                        help="add a cold run with the background compile")
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--lines", action="store_true", help="print every timestamped line")
     parser.add_argument("--keep", action="store_true", help="keep the temporary directory")
@@ -219,10 +209,10 @@ def main() -> None:
     if args.kernels:
         with tempfile.TemporaryDirectory(prefix="pneutrunk-kernels-") as tmp:
             env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_")}
-            env.update(NUMBA_CACHE_DIR=tmp, PNEUTRUNK_BACKGROUND_COMPILE="0")
+            env.update(NUMBA_CACHE_DIR=tmp)
             subprocess.run([sys.executable, __file__, "--kernels-here"], env=env, check=True)
         return
-    result = bench(args.root.resolve(), args.source, args.warm, args.background, args.keep)
+    result = bench(args.root.resolve(), args.source, args.warm, args.keep)
     if args.json:
         for run in result["runs"]:
             run["lines"] = [[round(t, 3), text] for t, text in run["lines"]]

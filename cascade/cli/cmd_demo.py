@@ -74,8 +74,8 @@ def run_demo_command(args: argparse.Namespace) -> int:
 
     exit_on_sigterm()
     config = load_chain_config(args.config)
-    # Says so if kernels compile (first run); PNEUTRUNK_BACKGROUND_COMPILE=1 adds a child.
-    warmup = KernelWarmup(args.config, command_name="cascade demo").start()
+    # Says so if kernels compile (first run).
+    warmup = KernelWarmup(command_name="cascade demo").start()
     viewer = None
     if not args.no_viz or args.record is not None:
         viewer = open_viewer(build_chain(config).model, not args.no_viz, args.record,
@@ -94,7 +94,6 @@ def run_demo_command(args: argparse.Namespace) -> int:
                 bar.n = i
                 bar.set_postfix_str(goal.label)
                 bar.refresh()
-                warmup.wait_for_goal(i)
 
             result = run_demo(chain, goals=goals, progress=progress)
             bar.n = len(goals)
