@@ -20,10 +20,9 @@ Each column of ``A`` has exactly four entries (its identity row, then the three 
 of its module), so ``A``'s values form a ``(3N, 4)`` array in column order, copied from the
 pressure derivatives when OSQP needs them.
 
-All values live in one flat buffer that the kernels take as one argument (Numba's dispatcher
-pays about 1 us per array inside a NamedTuple on every call); :func:`qp_views` is the one
-definition of its layout, giving the named views of :class:`QPArrays` to Python and to the
-kernels alike.
+All values live in one flat buffer; :func:`qp_views` (plain Python) is the one definition
+of its layout, giving the named views of :class:`QPArrays` that Python and the kernels
+share.
 
 Solving (:meth:`ResolverQP.solve`): when the unconstrained minimiser satisfies every row it
 is the solution and OSQP is skipped; otherwise OSQP runs at a loose tolerance, the active
@@ -269,14 +268,14 @@ class ResolverQP:
             the tilt block minus it is ``J_w^T J_w``.
         """
         added, self._unconstrained_feasible = prepare_step(feedforward, goal, weights, start,
-                                                           limits, self._values)
+                                                           limits, self.arrays)
         self._matrices_changed = True
         self._step_current = True
         return added
 
     def refill_bounds(self, start: StepStart, limits: StepLimits) -> None:
         """Rewrite the bounds only (after a change of ``start.pressure_margin_bar``)."""
-        feasible = fill_bounds(start, limits, self._values)
+        feasible = fill_bounds(start, limits, self.arrays)
         # The stored minimiser is still that of the cost unless set_cost replaced it.
         self._unconstrained_feasible = feasible if self._step_current else None
 
@@ -385,14 +384,13 @@ class ResolverQP:
         if duals is None:
             return None
         x = np.empty(self._variable_count)
-        ok = refine_active_set(self._values, self.module_count,
-                               np.ascontiguousarray(duals, dtype=float), x)
+        ok = refine_active_set(self.arrays, np.ascontiguousarray(duals, dtype=float), x)
         return x if ok else None
 
     def _unconstrained_is_feasible(self) -> bool:
         """Whether the unconstrained minimiser (in ``arrays.tilt_step``) is feasible."""
         if self._unconstrained_feasible is None:   # values written since the last check
-            self._unconstrained_feasible = unconstrained_step(self._values, self.module_count)
+            self._unconstrained_feasible = unconstrained_step(self.arrays)
             self._step_current = True
         return self._unconstrained_feasible
 
@@ -424,8 +422,7 @@ def _usable(status_value: int, x: np.ndarray | None) -> bool:
 # -- compiled kernels --
 
 
-@register_jitable
-def _offsets(n):  # pragma: no cover - compiled
+def _offsets(n: int) -> tuple[int, ...]:
     """Where each field of :class:`QPArrays` starts in the buffer, in order, then its end."""
     nt, nx = 2 * n, 3 * n
     # P's upper triangle: the tilt block's nt (nt + 1) / 2 entries, then the stiffness diagonal.
@@ -446,8 +443,7 @@ def qp_buffer_size(n: int) -> int:
     return int(_offsets(n)[-1])
 
 
-@register_jitable
-def qp_views(values, n):  # pragma: no cover - compiled
+def qp_views(values: np.ndarray, n: int) -> QPArrays:
     """The named views of an ``n``-module QP's value buffer: its one layout definition.
 
     Args:
@@ -455,7 +451,9 @@ def qp_views(values, n):  # pragma: no cover - compiled
         n: Module count.
 
     Returns:
-        :class:`QPArrays` of views into ``values``, in this order.
+        :class:`QPArrays` of views into ``values``, in this order. The kernels take this
+        tuple (about 4 us per call to pass its nine arrays; making the views inside every
+        kernel instead compiled for about 1 s on a fresh install).
     """
     nx = 3 * n
     o = _offsets(n)
@@ -486,7 +484,7 @@ def _box_step(lower_limit, upper_limit, value, max_step):  # pragma: no cover - 
 
 
 @njit(cache=True)
-def fill_bounds(start, limits, values):  # pragma: no cover - compiled
+def fill_bounds(start, limits, qp):  # pragma: no cover - compiled
     """Bounds of the resolver QP's rows (see :mod:`pneutrunk.cascade.resolver.qp`).
 
     Variable rows: each box intersected with the step bound; pressure rows: the band,
@@ -495,14 +493,13 @@ def fill_bounds(start, limits, values):  # pragma: no cover - compiled
     Args:
         start: :class:`StepStart`.
         limits: :class:`StepLimits`.
-        values: The QP's value buffer (see :func:`qp_views`): the bounds are written.
+        qp: :class:`QPArrays`, whose bounds are written.
 
     Returns:
         Whether the stored unconstrained minimiser ``(qp.tilt_step, 0)`` satisfies every
         row under the new bounds (so a margin change needs no second compiled call).
     """
     n = start.stiffness_bar.shape[0]
-    qp = qp_views(values, n)
     for k in range(n):
         band = limits.band[k]
         for axis in range(2):
@@ -615,15 +612,14 @@ def _solve_unconstrained(qp):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def unconstrained_step(values, n):  # pragma: no cover - compiled
-    """The unconstrained minimiser into ``tilt_step`` of the QP's value buffer; feasible?"""
-    qp = qp_views(values, n)
+def unconstrained_step(qp):  # pragma: no cover - compiled
+    """The unconstrained minimiser into ``qp.tilt_step``; whether it is feasible."""
     _solve_unconstrained(qp)
     return _stored_step_is_feasible(qp)
 
 
 @njit(cache=True)
-def refine_active_set(values, n, duals, x_out):  # pragma: no cover - compiled
+def refine_active_set(qp, duals, x_out):  # pragma: no cover - compiled
     """Exact minimiser of the resolver QP on the active set its duals show.
 
     Rows whose dual exceeds ``1e-6`` of the largest in magnitude are held at their bound
@@ -633,15 +629,14 @@ def refine_active_set(values, n, duals, x_out):  # pragma: no cover - compiled
     meets the KKT conditions of the convex QP).
 
     Args:
-        values: The QP's value buffer (see :func:`qp_views`).
-        n: Module count.
+        qp: :class:`QPArrays`.
         duals: ``(6N,)`` OSQP duals.
         x_out: ``(3N,)`` the refined solution (valid when True is returned).
 
     Returns:
         Whether the refined solution checks out.
     """
-    qp = qp_views(values, n)
+    n = qp.dp_dstiffness.shape[0]
     nx, row_count = 3 * n, 6 * n
     scale = 0.0
     for i in range(row_count):
@@ -751,7 +746,7 @@ def _assemble_cost(goal, tilts, weights, qp):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def prepare_step(feedforward, goal, weights, start, limits, values):  # pragma: no cover
+def prepare_step(feedforward, goal, weights, start, limits, qp):  # pragma: no cover
     """Everything a resolver step writes into its QP, and its unconstrained minimiser.
 
     The feed-forward model linearised at the start
@@ -765,18 +760,17 @@ def prepare_step(feedforward, goal, weights, start, limits, values):  # pragma: 
         weights: :class:`CostWeights`.
         start: :class:`StepStart`.
         limits: :class:`StepLimits`.
-        values: The QP's value buffer (see :func:`qp_views`), written.
+        qp: :class:`QPArrays`, written.
 
     Returns:
         ``add`` of :func:`_assemble_cost` and whether the unconstrained minimiser is
         feasible.
     """
     n = start.stiffness_bar.shape[0]
-    qp = qp_views(values, n)
     # A run-time True: a literal one would compile ff_evaluate a second time.
     with_derivatives = n >= 0
     ff_evaluate(feedforward, start.tilts_rad, start.stiffness_bar, with_derivatives,
                 qp.pressures_bar, qp.dp_dtilt, qp.dp_dstiffness)
     add = _assemble_cost(goal, start.tilts_rad.reshape(-1), weights, qp)
     _solve_unconstrained(qp)
-    return add, fill_bounds(start, limits, values)
+    return add, fill_bounds(start, limits, qp)
