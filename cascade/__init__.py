@@ -2,11 +2,11 @@
 
 The public API is this package's top level::
 
-    from pneutrunk.cascade import Chain, PoseGoal, default_config
+    from pneutrunk.cascade import Chain, PositionGoal, default_config
 
-    with Chain(default_config()) as chain:
+    with Chain(default_config()) as chain:            # the simulated default chain
         chain.home()
-        outcome = chain.move_to(PoseGoal.from_rpy((0.0, 0.0, 0.47), (0.05, 0.0, 0.0)))
+        outcome = chain.move_to(PositionGoal((0.02, 0.01, 0.475)))   # tip position [m]
 
 Where things live (imports point downward only: ``planners`` -> ``cascade`` -> ``modules``):
 
