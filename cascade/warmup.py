@@ -2,7 +2,7 @@
 
 The project's Numba kernels are compiled on first use and cached on disk (``cache=True``;
 the cache lives next to the sources or in ``$NUMBA_CACHE_DIR``), so only the first run on
-a machine pays for compilation: about 12 s on the 2-core reference machine
+a machine pays for compilation: about 15 s on this 2-core machine (15.4 s measured)
 (``benchmarks/bench_cold_start.py --kernels`` lists it kernel by kernel).
 :class:`KernelWarmup` listens to Numba's ``numba:compile`` event, which Numba raises only
 when a kernel is *not* found in its cache (a cache miss), just before it compiles. The
@@ -24,7 +24,7 @@ from numba.core import event
 #: Kernels of this project, by module name (Numba also compiles its own helpers).
 PROJECT_PACKAGE = "pneutrunk."
 #: What the first run's compilation takes on the 2-core reference machine [s].
-TYPICAL_COMPILE_S = 12
+TYPICAL_COMPILE_S = 15
 
 
 def compile_notice(estimate_s: float = TYPICAL_COMPILE_S) -> str:
