@@ -21,6 +21,7 @@ field path (``modules[2].stiffness_bar``) and what was expected.
 
 from __future__ import annotations
 
+import difflib
 import math
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -395,6 +396,21 @@ def _clean_loc(loc: tuple) -> tuple:
                                                                      "none", "tuple")))
 
 
+def _check_top_level_keys(data: dict, source: str, lines: dict[tuple, int]) -> None:
+    """Name an unknown top-level key on its own line.
+
+    Runs before the module-count check, which would otherwise report a misspelt
+    ``module_count`` as missing, on line 1.
+    """
+    known = sorted(set(ChainConfig.model_fields) - {"source"})
+    for key in data:
+        if key not in known:
+            close = difflib.get_close_matches(str(key), known, n=1)
+            hint = f"; did you mean '{close[0]}'?" if close else \
+                f"; expected one of {', '.join(known)}"
+            raise ConfigError(source, lines[(key,)], str(key), f"unknown field{hint}")
+
+
 def parse_config(text: str, source: str = "<string>",
                  base_dir: Path | None = None) -> ChainConfig:
     """Validate YAML text as a chain configuration.
@@ -423,8 +439,7 @@ def parse_config(text: str, source: str = "<string>",
         raise ConfigError(source, exc.line, exc.field, exc.reason) from None
     if not isinstance(data, dict):
         raise ConfigError(source, lines[()], "", "expected a mapping of chain settings")
-    if "source" in data:
-        raise ConfigError(source, lines[("source",)], "source", "unknown field")
+    _check_top_level_keys(data, source, lines)
     has_count, has_list = "module_count" in data, "modules" in data
     if has_count == has_list:
         where = lines.get(("modules",), lines.get(("module_count",), lines[()]))
