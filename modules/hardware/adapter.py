@@ -71,8 +71,9 @@ class ModuleReading:
         time_s: Time stamp on the adapter's clock [s].
         tilts_rad: Measured ``(alpha_x, alpha_y)`` [rad].
         pressures_bar: Regulator readbacks of bellows 1, 2, 3 [bar].
-        fresh: False when this is the last good sample repeated because the hardware did
-            not answer (set by the safety layer).
+        fresh: False when this is the last finite sample repeated (set by the safety layer)
+            because the hardware did not answer, answered with NaN or infinity, or was
+            handed to its own safe state by a fault.
     """
 
     time_s: float
@@ -120,6 +121,9 @@ class ModuleAdapter(ABC):
 
     def error(self, reason: str) -> None:
         """Enter FAULT from any state and let the hardware take its safe state.
+
+        The safety layer calls it when a fault vents the module or when its safe command
+        cannot be sent; :meth:`configure` (then :meth:`activate`) leaves FAULT.
 
         Args:
             reason: Why (kept in :attr:`fault_reason`).

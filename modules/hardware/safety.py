@@ -8,11 +8,22 @@ What trusted robot stacks (ros2_control, libfranka, UR RTDE) do, for one module:
 - every command is clamped to ``0..pressure_limit_bar`` and slew-limited, each clamp counted;
 - a communication watchdog: no valid command, or no answer from the hardware, for longer
   than ``watchdog_timeout_s`` puts the module into the configured safe state (hold or vent);
+- a non-finite reading (NaN or infinity in a tilt or a pressure readback) is a fault of its
+  own at once; the layer then returns the last finite reading, marked stale;
 - sensor plausibility: a tilt outside its band, a reading stuck while the differential
   pressure changed, or a jump faster than the module can move;
 - pressure tracking: a readback away from the command for longer than ``tracking_time_s``;
 - a fault latches: the safe state stays applied and commands are ignored until
-  :meth:`SafetyLayer.reset_fault` is called explicitly.
+  :meth:`SafetyLayer.reset_fault` is called explicitly. HOLD holds the last *applied*
+  command (never a readback); VENT sends 0 bar and then hands the module to the hardware's
+  own safe state (:meth:`ModuleAdapter.error`), as does a safe command that cannot be sent;
+- the slew step is computed over at most one control period, and the first command after
+  activation or a reset starts from the measured pressures, so a reset ramps from the
+  measured state without a jump (the jump after reactivation is a known failure of
+  ros2_control-based drivers).
+
+Faults the layer cannot see itself (another module's fault under the chain's fault policy, a
+loop overrun) are latched from outside with :meth:`SafetyLayer.latch_fault`.
 
 The software is not the emergency stop: a hardware exhaust valve is required.
 """
@@ -27,6 +38,7 @@ import numpy as np
 
 from pneutrunk.modules.errors import InvalidInputError
 from pneutrunk.modules.hardware.adapter import (
+    AdapterError,
     AdapterState,
     CommunicationError,
     ModuleAdapter,
@@ -46,10 +58,38 @@ class FaultCode(enum.Enum):
     """Why the safety layer latched a fault."""
 
     WATCHDOG = "watchdog"
+    NON_FINITE_READING = "non_finite_reading"
     SENSOR_OUT_OF_BAND = "sensor_out_of_band"
     SENSOR_STUCK = "sensor_stuck"
     SENSOR_JUMP = "sensor_jump"
     PRESSURE_TRACKING = "pressure_tracking"
+    CHAIN_POLICY = "chain_policy"  # another module faulted; the chain's policy applies here
+    OVERRUN = "overrun"            # the control loop overran its period too often in a row
+
+
+class NonFiniteReadingError(AdapterError):
+    """The hardware answered with NaN or infinity where no finite reading exists to fall back on.
+
+    Attributes:
+        reading: The offending reading.
+    """
+
+    def __init__(self, adapter: str, reading: ModuleReading, what: str) -> None:
+        self.reading = reading
+        self.detail = what
+        super().__init__(adapter, what)
+
+
+class FaultResetError(AdapterError):
+    """A fault could not be reset (it stays latched).
+
+    Attributes:
+        fault: The fault that stays latched.
+    """
+
+    def __init__(self, adapter: str, fault: Fault, why: str) -> None:
+        self.fault = fault
+        super().__init__(adapter, f"fault '{fault.code.value}' stays latched: {why}")
 
 
 @dataclass(frozen=True)
@@ -74,7 +114,11 @@ class SafetyConfig:
     Attributes:
         pressure_limit_bar: Commands are clamped to ``[0, pressure_limit_bar]`` [bar].
         slew_limit_bar_per_s: Largest command change rate [bar/s].
-        safe_state: Safe state on a fault and before the first valid command.
+        control_period_s: Period of the loop that commands the module [s]: the slew step is
+            computed over at most this long, however long ago the last command was applied.
+        safe_state: Safe state before the first valid command and on an orderly
+            deactivation; also on a fault unless ``fault_state`` says otherwise.
+        fault_state: Safe state on this module's own fault (``None``: ``safe_state``).
         watchdog_timeout_s: Longest time without a valid command or a hardware answer [s].
         tilt_band_deg: Plausible readings ``((x_min, x_max), (y_min, y_max))`` [deg].
         jump_floor_deg: Per-sample change always accepted (noise, ADC steps) [deg].
@@ -89,7 +133,9 @@ class SafetyConfig:
 
     pressure_limit_bar: float = 5.0
     slew_limit_bar_per_s: float = 40.0
+    control_period_s: float = 0.01
     safe_state: SafeState = SafeState.VENT
+    fault_state: SafeState | None = None
     watchdog_timeout_s: float = 0.1
     tilt_band_deg: tuple[tuple[float, float], tuple[float, float]] = ((-35.0, 35.0),
                                                                       (-35.0, 35.0))
@@ -101,7 +147,8 @@ class SafetyConfig:
     tracking_time_s: float = 1.0
 
     def __post_init__(self) -> None:
-        positive = ("pressure_limit_bar", "slew_limit_bar_per_s", "watchdog_timeout_s",
+        positive = ("pressure_limit_bar", "slew_limit_bar_per_s", "control_period_s",
+                    "watchdog_timeout_s",
                     "jump_rate_deg_per_s", "stuck_time_s", "stuck_pressure_change_bar",
                     "tracking_tolerance_bar", "tracking_time_s")
         for name in positive:
@@ -131,6 +178,11 @@ class SafetyConfig:
         kwargs.update(overrides)
         return cls(**kwargs)  # type: ignore[arg-type]
 
+    @property
+    def on_fault(self) -> SafeState:
+        """The safe state this module takes on its own fault."""
+        return self.safe_state if self.fault_state is None else self.fault_state
+
 
 @dataclass
 class SafetyCounters:
@@ -144,6 +196,7 @@ class SafetyCounters:
         clamped_high: Bellows setpoints lowered to the pressure limit.
         slew_limited: Bellows setpoints slowed down by the slew limit.
         communication_errors: Reads or writes the hardware did not answer.
+        non_finite_readings: Readings with NaN or infinity in a tilt or a pressure.
         faults: Faults latched.
     """
 
@@ -154,6 +207,7 @@ class SafetyCounters:
     clamped_high: int = 0
     slew_limited: int = 0
     communication_errors: int = 0
+    non_finite_readings: int = 0
     faults: int = 0
 
 
@@ -170,8 +224,9 @@ class SafetyLayer:
     """Wraps any :class:`ModuleAdapter` with command limits, watchdog and plausibility.
 
     It has the adapter's lifecycle (``configure``, ``activate``, ``read``, ``write``,
-    ``deactivate``); :meth:`write` never raises on bad numbers: it rejects or clamps and
-    counts. A fault latches the safe state until :meth:`reset_fault`.
+    ``deactivate``); :meth:`read` and :meth:`write` never raise on bad numbers: they
+    latch a fault or reject, clamp and count. A fault latches its safe state until
+    :meth:`reset_fault`.
 
     Args:
         adapter: The hardware or twin adapter.
@@ -217,45 +272,83 @@ class SafetyLayer:
         self.adapter.configure()
 
     def activate(self) -> None:
-        """Activate the adapter and apply the safe command before any valid one."""
+        """Activate the adapter and apply the safe command before any valid one.
+
+        Raises:
+            NonFiniteReadingError: If the first reading is not finite (the adapter is put
+                into FAULT: there is no measured state to start from).
+        """
         self.adapter.activate()
-        now = self.adapter.now_s()
-        reading = self.adapter.read()
-        self._accept_reading(reading, now)
-        self._reset_monitor(reading, now)
-        self._armed = False
-        self._apply_safe_state(reading.pressures_bar)
+        self.fault = None
+        self._start_from_measured_state("activate", self.config.safe_state, None)
 
     def deactivate(self) -> None:
-        """Apply the safe state and deactivate the adapter."""
+        """Deactivate the adapter; an orderly one (no fault latched) applies the safe state.
+
+        A latched fault keeps the safe state it applied (a hold stays a hold).
+        """
         if self.adapter.state is AdapterState.ACTIVE:
-            self._apply_safe_state(self.applied_bar)
+            if self.fault is None:
+                self._apply(self.config.safe_state, self.applied_bar, hand_over=False)
             self.adapter.deactivate()
 
     def reset_fault(self) -> None:
         """Clear a latched fault; the safe command stays until the next valid command.
 
+        An adapter the fault handed to the hardware (FAULT) is configured and activated
+        again. The next command ramps from the measured pressures.
+
         Raises:
             CommunicationError: If the hardware does not answer (the fault stays latched).
+            FaultResetError: If the reading is not finite (the fault stays latched).
         """
-        if self.fault is None:
+        fault = self.fault
+        if fault is None:
             return
-        now = self.adapter.now_s()
-        reading = self.adapter.read()
-        self._accept_reading(reading, now)
-        self._reset_monitor(reading, now)
+        handed_over = self.adapter.state is not AdapterState.ACTIVE
+        if self.adapter.state is AdapterState.FAULT:
+            self.adapter.configure()
+        if self.adapter.state is AdapterState.INACTIVE:
+            self.adapter.activate()
+        # A module the fault handed to the hardware restarts vented; a held one keeps its hold.
+        state = SafeState.VENT if handed_over else SafeState.HOLD
+        try:
+            self._start_from_measured_state("reset", state, self.applied_bar)
+        except NonFiniteReadingError as exc:
+            raise FaultResetError(self.name, fault, exc.detail) from None
         self.fault = None
-        self._armed = False
+
+    def latch_fault(self, code: FaultCode, message: str,
+                    safe_state: SafeState | None = None) -> None:
+        """Latch a fault found outside the layer (the chain's fault policy, a loop overrun).
+
+        Args:
+            code: The kind of fault.
+            message: What happened, with the numbers.
+            safe_state: The safe state to take (``None``: the layer's own fault state). A
+                layer already faulted keeps its fault and takes this state.
+        """
+        state = self.config.on_fault if safe_state is None else safe_state
+        if self.fault is None:
+            self.fault = Fault(code, message, self.adapter.now_s())
+            self.counters.faults += 1
+        self._apply(state, self.applied_bar, reason=f"{code.value}: {message}")
 
     # -- cyclic -----------------------------------------------------------------------------
     def read(self) -> ModuleReading:
         """Read the module and check the watchdog and the readings' plausibility.
 
         Returns:
-            The reading; when the hardware did not answer, the last good one with
-            ``fresh=False``.
+            The reading; when the hardware did not answer or answered with a non-finite
+            value, or the module was handed to the hardware by a fault, the last finite
+            one with ``fresh=False``.
+
+        Raises:
+            CommunicationError: If the hardware did not answer and no reading exists yet.
         """
         now = self.adapter.now_s()
+        if self.adapter.state is AdapterState.FAULT:
+            return self._stale()   # handed to the hardware: nothing to read until a reset
         try:
             reading = self.adapter.read()
         except CommunicationError as exc:
@@ -263,15 +356,21 @@ class SafetyLayer:
             self._check_watchdog(now, f"no answer from the hardware ({exc})")
             if self._last_good is None:
                 raise
-            g = self._last_good
-            return ModuleReading(g.time_s, g.tilts_rad, g.pressures_bar, fresh=False)
-        self._accept_reading(reading, now)
-        if self.fault is None:
-            self._check_watchdog(now, "no valid command")
-        if self.fault is None:
-            self._check_plausibility(reading, now)
-        if self.fault is not None and self.config.safe_state is SafeState.HOLD:
-            self._send(self.applied_bar)  # keep the hardware's own watchdog fed
+            reading = self._stale()
+        else:
+            problem = _non_finite(reading)
+            if problem is not None:
+                self.counters.non_finite_readings += 1
+                self._trip(FaultCode.NON_FINITE_READING, problem, now)
+                reading = self._stale()
+            else:
+                self._accept_reading(reading, now)
+                if self.fault is None:
+                    self._check_watchdog(now, "no valid command")
+                if self.fault is None:
+                    self._check_plausibility(reading, now)
+        if self.fault is not None and self.adapter.state is AdapterState.ACTIVE:
+            self._send(self.applied_bar)  # HOLD: keep the hardware's own watchdog fed
         return reading
 
     def write(self, pressures_bar: np.ndarray) -> np.ndarray:
@@ -296,9 +395,19 @@ class SafetyLayer:
         values = p.tolist()      # scalar arithmetic below: three values per cycle
         cfg = self.config
         limit = cfg.pressure_limit_bar
-        dt = 0.0 if self._last_applied_s is None else max(now - self._last_applied_s, 0.0)
+        # One control period at most: a command after a pause (lost writes, a reset) moves
+        # one period's slew step, not the pause's.
+        if self._last_applied_s is None:
+            dt = cfg.control_period_s
+        else:
+            dt = min(max(now - self._last_applied_s, 0.0), cfg.control_period_s)
         step = cfg.slew_limit_bar_per_s * dt
-        counters, prev = self.counters, self.applied_bar.tolist()
+        counters = self.counters
+        # The first command after activation or a reset starts from the measured state.
+        if self._armed or self._last_good is None:
+            prev = self.applied_bar.tolist()
+        else:
+            prev = np.clip(self._last_good.pressures_bar, 0.0, limit).tolist()
         out = [0.0, 0.0, 0.0]
         for i in range(3):
             v = values[i]
@@ -322,6 +431,32 @@ class SafetyLayer:
         return self.applied_bar.copy()
 
     # -- internals --------------------------------------------------------------------------
+    def _start_from_measured_state(self, operation: str, state: SafeState,
+                                   hold_bar: np.ndarray | None) -> None:
+        """First reading after activation or a reset: check it, send ``state``, disarm.
+
+        ``hold_bar`` is what HOLD sends (``None``: the measured pressures).
+        """
+        now = self.adapter.now_s()
+        reading = self.adapter.read()
+        problem = _non_finite(reading)
+        if problem is not None:
+            self.counters.non_finite_readings += 1
+            if self.fault is None:   # at activation: nothing to hold, hand it over
+                self.adapter.error(f"cannot {operation}: {problem}")
+            raise NonFiniteReadingError(self.name, reading, f"cannot {operation}: {problem}")
+        self._accept_reading(reading, now)
+        self._reset_monitor(reading, now)
+        self._armed = False
+        self._apply(state, reading.pressures_bar if hold_bar is None else hold_bar,
+                    hand_over=False)
+
+    def _stale(self) -> ModuleReading:
+        g = self._last_good
+        if g is None:
+            raise CommunicationError(self.name, "no finite reading yet")
+        return ModuleReading(g.time_s, g.tilts_rad, g.pressures_bar, fresh=False)
+
     def _send(self, p: np.ndarray) -> bool:
         try:
             self.adapter.write(p)
@@ -330,23 +465,33 @@ class SafetyLayer:
             return False
         return True
 
-    def _apply_safe_state(self, measured_bar: np.ndarray) -> None:
-        if self.config.safe_state is SafeState.VENT:
+    def _apply(self, state: SafeState, hold_bar: np.ndarray, reason: str | None = None,
+               hand_over: bool = True) -> None:
+        """Send the safe command of ``state`` (HOLD: ``hold_bar``, clipped; VENT: 0 bar).
+
+        On a fault (``hand_over``), a vent or a safe command that could not be sent hands
+        the module to the hardware's own safe state (:meth:`ModuleAdapter.error`).
+        """
+        if self.adapter.state is not AdapterState.ACTIVE:
+            return
+        if state is SafeState.VENT:
             target = np.zeros(3)
         else:
-            target = np.clip(np.asarray(measured_bar, dtype=float), 0.0,
+            target = np.clip(np.asarray(hold_bar, dtype=float), 0.0,
                              self.config.pressure_limit_bar)
-        if self._send(target):
+        sent = self._send(target)
+        if sent:
             self.applied_bar = target
             self._last_applied_s = self.adapter.now_s()
+        if hand_over and (state is SafeState.VENT or not sent):
+            self.adapter.error(reason or "safety fault")
 
     def _trip(self, code: FaultCode, message: str, now: float) -> None:
         if self.fault is not None:
             return
         self.fault = Fault(code, message, now)
         self.counters.faults += 1
-        self._apply_safe_state(self.applied_bar if self._last_good is None
-                               else self._last_good.pressures_bar)
+        self._apply(self.config.on_fault, self.applied_bar, reason=f"{code.value}: {message}")
 
     def _accept_reading(self, reading: ModuleReading, now: float) -> None:
         self._last_good = reading
@@ -417,6 +562,23 @@ class SafetyLayer:
                 self._trip(FaultCode.PRESSURE_TRACKING,
                            f"pressure readback {err:.2f} bar away from the command for "
                            f"{now - mon.tracking_since_s:.2f} s", now)
+
+
+def _non_finite(reading: ModuleReading) -> str | None:
+    """What is not finite in ``reading`` (``None``: every value is finite)."""
+    # Scalar checks: math.isfinite of six floats is cheaper than two numpy reductions.
+    tilts = [float(v) for v in np.asarray(reading.tilts_rad).reshape(-1)]
+    pressures = [float(v) for v in np.asarray(reading.pressures_bar).reshape(-1)]
+    bad_tilt = len(tilts) != 2 or not all(math.isfinite(v) for v in tilts)
+    bad_pressure = len(pressures) != 3 or not all(math.isfinite(v) for v in pressures)
+    if not (bad_tilt or bad_pressure):
+        return None
+    parts = []
+    if bad_tilt:
+        parts.append(f"tilt reading {[round(math.degrees(v), 3) for v in tilts]} deg")
+    if bad_pressure:
+        parts.append(f"pressure readback {pressures} bar")
+    return "non-finite " + " and ".join(parts)
 
 
 def _differential(pressures_bar: np.ndarray) -> tuple[float, float, float]:

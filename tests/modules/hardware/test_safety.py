@@ -6,8 +6,20 @@ import numpy as np
 import pytest
 
 from pneutrunk.modules.errors import InvalidInputError
-from pneutrunk.modules.hardware.adapter import CommunicationError, ModuleAdapter, ModuleReading
-from pneutrunk.modules.hardware.safety import FaultCode, SafeState, SafetyConfig, SafetyLayer
+from pneutrunk.modules.hardware.adapter import (
+    AdapterState,
+    CommunicationError,
+    ModuleAdapter,
+    ModuleReading,
+)
+from pneutrunk.modules.hardware.safety import (
+    FaultCode,
+    FaultResetError,
+    NonFiniteReadingError,
+    SafeState,
+    SafetyConfig,
+    SafetyLayer,
+)
 from pneutrunk.modules.hardware.sim import SimFaultInjection, SimulatedChain
 from pneutrunk.modules.physics.multibody import ChainModel
 from pneutrunk.modules.profile.parameters import PNEUTRUNK
@@ -264,3 +276,224 @@ def test_twin_injected_faults_detected_and_vented(twin, injection, code) -> None
     if not injection.link_lost:
         sim.advance(3.0)
         assert np.all(sim.dynamics.pressure_bar[0] < 0.3)  # vented
+
+
+# -- the audit of issue 14: each finding injected, each fix shown -----------------------------
+def _nan_at(values: list, index: int) -> np.ndarray:
+    out = np.asarray(values, dtype=float).copy()
+    out[index] = np.nan
+    return out
+
+
+@pytest.mark.parametrize("state", [SafeState.VENT, SafeState.HOLD])
+@pytest.mark.parametrize("bellows", [0, 1, 2])
+def test_non_finite_pressure_readback_trips_at_once_and_reads_stay_finite(
+        state: SafeState, bellows: int) -> None:
+    """A NaN readback on any bellows latches its own fault in the cycle it arrives.
+
+    (Python's ``max`` skips a NaN that is not its first argument: bellows 2 and 3 were
+    never seen, bellows 1 only after the tracking time, and HOLD then applied the NaN.)
+    """
+    hw, layer = make(state, slew_limit_bar_per_s=1e6)
+    run(hw, layer, [2.0, 3.0, 4.0], 10)
+    last = layer.read()
+    hw.follow = False
+    hw.pressures_bar = _nan_at([2.0, 3.0, 4.0], bellows)
+    hw.tick()
+    reading = layer.read()  # must not raise
+    assert layer.fault is not None and layer.fault.code is FaultCode.NON_FINITE_READING
+    assert "pressure" in layer.fault.message
+    assert not reading.fresh
+    assert np.isfinite(reading.pressures_bar).all() and np.isfinite(reading.tilts_rad).all()
+    np.testing.assert_array_equal(reading.pressures_bar, last.pressures_bar)
+    run(hw, layer, [2.0, 3.0, 4.0], 20)  # reads and commands go on, nothing escapes
+    expected = [0.0, 0.0, 0.0] if state is SafeState.VENT else [2.0, 3.0, 4.0]
+    np.testing.assert_allclose(hw.setpoint, expected)
+    assert layer.counters.non_finite_readings >= 1
+
+
+@pytest.mark.parametrize("axis", [0, 1])
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_non_finite_tilt_reading_is_a_fault_and_the_last_finite_one_is_returned(
+        axis: int, bad: float) -> None:
+    hw, layer = make(SafeState.HOLD)
+    run(hw, layer, [1.0, 1.0, 1.0], 10)
+    last = layer.read()
+    hw.tilts_rad = hw.tilts_rad.copy()
+    hw.tilts_rad[axis] = bad
+    reading = layer.read()
+    assert layer.fault.code is FaultCode.NON_FINITE_READING and "tilt" in layer.fault.message
+    assert not reading.fresh
+    np.testing.assert_array_equal(reading.tilts_rad, last.tilts_rad)
+
+
+def test_hold_keeps_the_last_applied_command_not_the_readback() -> None:
+    hw, layer = make(SafeState.HOLD, slew_limit_bar_per_s=1e6)
+    run(hw, layer, [2.0, 3.0, 4.0], 10)
+    hw.follow = False  # the regulators lag: the readback is not the command
+    hw.pressures_bar = np.array([1.5, 3.2, 3.4])
+    hw.tilts_rad = hw.tilts_rad + np.radians([0.0, 5.0])  # a jump trips the layer
+    run(hw, layer, [2.0, 3.0, 4.0], 1, noise_deg=0.0)
+    assert layer.fault.code is FaultCode.SENSOR_JUMP
+    np.testing.assert_allclose(hw.setpoint, [2.0, 3.0, 4.0])
+    writes = hw.writes
+    run(hw, layer, None, 30)  # HOLD keeps sending the held command (the PLC's watchdog)
+    np.testing.assert_allclose(hw.setpoint, [2.0, 3.0, 4.0])
+    assert hw.writes >= writes + 30
+
+
+def test_reset_after_a_long_vent_ramps_from_the_measured_state() -> None:
+    """The audit: 3 s vented, then ``reset_fault()`` sent 0 -> (4.19, 1.70, 3.11) bar at once."""
+    hw, layer = make(SafeState.VENT, watchdog_timeout_s=0.05, slew_limit_bar_per_s=40.0,
+                     control_period_s=DT)
+    command = [4.19, 1.70, 3.11]
+    run(hw, layer, command, 200)
+    np.testing.assert_allclose(hw.setpoint, command)
+    run(hw, layer, None, 20)  # the commands stop: watchdog, vented
+    assert layer.fault.code is FaultCode.WATCHDOG
+    run(hw, layer, None, round(3.0 / DT))  # 3 s vented
+    np.testing.assert_allclose(hw.setpoint, 0.0)
+    layer.reset_fault()
+    step = 40.0 * DT
+    seen = [np.zeros(3)]
+    for _ in range(100):
+        hw.tick()
+        layer.read()
+        seen.append(layer.write(np.array(command)))
+    assert np.max(np.abs(np.diff(np.array(seen), axis=0))) <= step + 1e-9
+    np.testing.assert_allclose(seen[-1], command)
+
+
+def test_slew_step_is_at_most_one_control_period_after_lost_writes() -> None:
+    hw, layer = make(watchdog_timeout_s=1.0, slew_limit_bar_per_s=40.0, control_period_s=DT)
+    run(hw, layer, [1.0, 1.0, 1.0], 100)
+    hw.link_lost = True
+    run(hw, layer, [1.0, 1.0, 1.0], 40)  # 0.2 s of failed writes (within the watchdog)
+    hw.link_lost = False
+    hw.tick()
+    layer.read()
+    applied = layer.write(np.array([4.0, 1.0, 1.0]))
+    assert layer.fault is None
+    assert applied[0] == pytest.approx(1.0 + 40.0 * DT)
+
+
+def test_first_command_ramps_from_the_measured_pressures() -> None:
+    """A module found pressurised at activation (HOLD) is not driven from 0 bar."""
+    hw, layer = make(SafeState.VENT, slew_limit_bar_per_s=40.0, control_period_s=DT)
+    hw.follow = False
+    hw.pressures_bar = np.array([3.0, 3.0, 3.0])  # still venting: the readback is high
+    hw.tick()
+    layer.read()
+    applied = layer.write(np.array([3.0, 3.0, 3.0]))
+    np.testing.assert_allclose(applied, 3.0)
+
+
+@pytest.mark.parametrize("state", [SafeState.VENT, SafeState.HOLD])
+def test_a_fault_calls_the_adapters_error_when_it_vents(state: SafeState) -> None:
+    """``ModuleAdapter.error()`` had no caller: a venting fault hands the module to the hardware."""
+    hw, layer = make(state, watchdog_timeout_s=0.05)
+    run(hw, layer, [1.0, 1.0, 1.0], 10)
+    run(hw, layer, None, 20)
+    assert layer.fault.code is FaultCode.WATCHDOG
+    if state is SafeState.VENT:
+        assert hw.state is AdapterState.FAULT and "watchdog" in hw.fault_reason
+        reading = layer.read()  # the adapter refuses reads in FAULT: the layer's last one
+        assert not reading.fresh
+    else:
+        assert hw.state is AdapterState.ACTIVE  # HOLD keeps commanding the held pressures
+    layer.reset_fault()
+    assert hw.state is AdapterState.ACTIVE and layer.fault is None
+    run(hw, layer, [1.0, 1.0, 1.0], 5)
+    assert layer.commanding
+
+
+def test_a_safe_command_that_cannot_be_sent_hands_over_to_the_hardware() -> None:
+    hw, layer = make(SafeState.HOLD, watchdog_timeout_s=0.05)
+    run(hw, layer, [1.0, 1.0, 1.0], 10)
+    hw.link_lost = True
+    run(hw, layer, [1.0, 1.0, 1.0], 15)
+    assert layer.fault.code is FaultCode.WATCHDOG
+    assert hw.state is AdapterState.FAULT   # the hold could not be written
+    assert not layer.read().fresh
+
+
+def test_fault_state_overrides_the_safe_state_for_faults_only() -> None:
+    hw, layer = make(SafeState.VENT, fault_state=SafeState.HOLD, watchdog_timeout_s=0.05,
+                     slew_limit_bar_per_s=1e6)
+    run(hw, layer, [2.0, 2.0, 2.0], 10)
+    run(hw, layer, None, 20)
+    assert layer.fault is not None
+    np.testing.assert_allclose(hw.setpoint, 2.0)   # held
+    layer.deactivate()
+    np.testing.assert_allclose(hw.setpoint, 2.0)   # a faulted layer keeps its fault's state
+
+
+def test_orderly_deactivation_applies_the_safe_state() -> None:
+    hw, layer = make(SafeState.VENT, fault_state=SafeState.HOLD, slew_limit_bar_per_s=1e6)
+    run(hw, layer, [2.0, 2.0, 2.0], 10)
+    layer.deactivate()
+    np.testing.assert_allclose(hw.setpoint, 0.0)
+    assert hw.state is AdapterState.INACTIVE
+
+
+@pytest.mark.parametrize("state", [SafeState.VENT, SafeState.HOLD])
+def test_latch_fault_from_outside_applies_the_given_state(state: SafeState) -> None:
+    """The chain's policy and the loop's overrun latch faults the layer cannot see itself."""
+    hw, layer = make(SafeState.VENT, slew_limit_bar_per_s=1e6)
+    run(hw, layer, [2.0, 3.0, 4.0], 10)
+    layer.latch_fault(FaultCode.CHAIN_POLICY, "m2 faulted", state)
+    assert layer.fault.code is FaultCode.CHAIN_POLICY and layer.fault.message == "m2 faulted"
+    expected = 0.0 if state is SafeState.VENT else [2.0, 3.0, 4.0]
+    np.testing.assert_allclose(hw.setpoint, expected)
+    run(hw, layer, [1.0, 1.0, 1.0], 5)
+    np.testing.assert_allclose(hw.setpoint, expected)
+
+
+def test_reset_refused_while_the_reading_is_not_finite() -> None:
+    hw, layer = make(SafeState.HOLD)
+    run(hw, layer, [1.0, 1.0, 1.0], 10)
+    hw.follow = False
+    hw.pressures_bar = np.array([1.0, np.nan, 1.0])
+    run(hw, layer, [1.0, 1.0, 1.0], 2)
+    assert layer.faulted
+    with pytest.raises(FaultResetError, match="non-finite"):
+        layer.reset_fault()
+    assert layer.faulted
+    hw.pressures_bar = np.array([1.0, 1.0, 1.0])
+    layer.reset_fault()
+    assert not layer.faulted
+
+
+def test_activation_refused_on_a_non_finite_reading() -> None:
+    hw = ScriptedAdapter()
+    hw.follow = False
+    hw.pressures_bar = np.array([np.nan, 0.0, 0.0])
+    layer = SafetyLayer(hw, SafetyConfig())
+    layer.configure()
+    with pytest.raises(NonFiniteReadingError, match="pressure"):
+        layer.activate()
+    assert hw.state is AdapterState.FAULT
+
+
+@pytest.mark.parametrize("injection", [
+    SimFaultInjection(link_lost=True), SimFaultInjection(tilt_bias_deg=(0.0, 6.0))])
+def test_twin_vents_at_once_through_its_error_hook(twin, injection) -> None:
+    sim, layer = twin
+    _drive(sim, layer, [1.0, 3.0, 1.0], 1.0)
+    sim.inject(0, injection)
+    _drive(sim, layer, [1.0, 3.0, 1.0], 0.5)
+    assert layer.adapter.state is AdapterState.FAULT
+    np.testing.assert_allclose(sim.outputs.applied_bar[0], 0.0)  # the exhaust acts at once
+
+
+def test_hold_never_applies_a_non_finite_readback() -> None:
+    """The audit: in HOLD, a NaN readback on bellows 1 tripped the tracking fault after 1 s
+    and the layer then sent that readback as the held command (``InvalidInputError``
+    escaped ``read()``)."""
+    hw, layer = make(SafeState.HOLD, slew_limit_bar_per_s=1e6, tracking_time_s=1.0)
+    run(hw, layer, [2.0, 3.0, 4.0], 10)
+    hw.follow = False
+    hw.pressures_bar = np.array([np.nan, 3.0, 4.0])
+    run(hw, layer, [2.0, 3.0, 4.0], round(1.5 / DT))  # longer than the tracking time
+    assert layer.faulted
+    np.testing.assert_allclose(hw.setpoint, [2.0, 3.0, 4.0])
