@@ -424,21 +424,7 @@ def parse_config(text: str, source: str = "<string>",
         ConfigError: On YAML syntax errors and on every validation failure, with
             ``file:line``, the field path and what was expected.
     """
-    try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark
-        raise ConfigError(source, mark.line + 1 if mark else None, "",
-                          f"invalid YAML: {exc.problem}") from None
-    if node is None:
-        raise ConfigError(source, 1, "", "empty file; expected a mapping of chain settings")
-    lines: dict[tuple, int] = {}
-    try:
-        data = _to_python(node, (), lines)
-    except ConfigError as exc:
-        raise ConfigError(source, exc.line, exc.field, exc.reason) from None
-    if not isinstance(data, dict):
-        raise ConfigError(source, lines[()], "", "expected a mapping of chain settings")
+    data, lines = yaml_mapping(text, source, "chain settings")
     _check_top_level_keys(data, source, lines)
     has_count, has_list = "module_count" in data, "modules" in data
     if has_count == has_list:
@@ -451,9 +437,56 @@ def parse_config(text: str, source: str = "<string>",
     try:
         return ChainConfig.model_validate(data, context=context)
     except ValidationError as exc:
-        first = exc.errors()[0]
-        loc = _clean_loc(first["loc"])
-        raise ConfigError(source, _line_of(loc, lines), _dotted(loc), _describe(first)) from None
+        raise validation_error(exc, source, lines) from None
+
+
+def yaml_mapping(text: str, source: str, what: str) -> tuple[dict, dict[tuple, int]]:
+    """Plain data of a YAML mapping and the line of every field path in it.
+
+    Shared by every strict YAML file of the project (chain configs, planned paths).
+
+    Args:
+        text: YAML document.
+        source: Name used in error messages (the file path).
+        what: What the mapping holds, for the messages (e.g. ``chain settings``).
+
+    Returns:
+        The data and a map from field path (a tuple of keys and indices) to its 1-based line.
+
+    Raises:
+        ConfigError: On YAML syntax errors, duplicate keys, an empty file or a document
+            that is not a mapping.
+    """
+    try:
+        node = yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark
+        raise ConfigError(source, mark.line + 1 if mark else None, "",
+                          f"invalid YAML: {exc.problem}") from None
+    if node is None:
+        raise ConfigError(source, 1, "", f"empty file; expected a mapping of {what}")
+    lines: dict[tuple, int] = {}
+    try:
+        data = _to_python(node, (), lines)
+    except ConfigError as exc:
+        raise ConfigError(source, exc.line, exc.field, exc.reason) from None
+    if not isinstance(data, dict):
+        raise ConfigError(source, lines[()], "", f"expected a mapping of {what}")
+    return data, lines
+
+
+def validation_error(exc: ValidationError, source: str,
+                     lines: dict[tuple, int]) -> ConfigError:
+    """The :class:`ConfigError` of pydantic's first error: ``file:line``, field path, reason.
+
+    Args:
+        exc: The validation error.
+        source: The file, as given.
+        lines: Line of every field path (from :func:`yaml_mapping`).
+    """
+    first = exc.errors()[0]
+    loc = _clean_loc(first["loc"])
+    return ConfigError(source, _line_of(loc, lines), _dotted(loc), _describe(first))
 
 
 def load_config(path: str | Path) -> ChainConfig:
