@@ -267,6 +267,14 @@ class ChainConfig(BaseModel):
         tool_offset_m: Tool frame ``tip`` in the last top plate [m].
         payload: Tip payload.
         viewer: MeshCat options.
+        fault_policy: What every module does when any module faults, within the same
+            control cycle: ``hold_all`` (every module holds its last applied command),
+            ``vent_all`` (every module vents), ``vent_faulted`` (the faulted module vents,
+            the others hold); the run then ends
+            (:mod:`pneutrunk.cascade.runtime.fault_policy`).
+        overrun_fault_cycles: Consecutive control cycles longer than the control period
+            that latch an overrun fault on every module (``K``; hardware adapters only:
+            the twin waits for the loop, so there an overrun is counted, not a fault).
         calibration_cache_dir: Where ``twin`` calibrations are cached (relative to the YAML
             file); ``None`` uses :func:`pneutrunk.cascade.model.default_cache_dir`.
         source: The YAML file this came from (``None`` for built-in configs).
@@ -283,6 +291,8 @@ class ChainConfig(BaseModel):
     tool_offset_m: Vec3 = (0.0, 0.0, 0.0)
     payload: PayloadConfig = PayloadConfig(mass_kg=0.0)
     viewer: ViewerConfig = ViewerConfig()
+    fault_policy: Literal["hold_all", "vent_all", "vent_faulted"] = "hold_all"
+    overrun_fault_cycles: int = Field(default=10, ge=1, le=10_000)
     calibration_cache_dir: str | None = None
     source: str | None = None
 
