@@ -34,6 +34,7 @@ non-convex or unsolved outcomes are reported as not ``ok`` and their step is dis
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -56,6 +57,11 @@ _USABLE_VALUES = frozenset(int(s) for s in _USABLE)
 _INITIAL_RHO = 0.1
 # A row whose dual exceeds this fraction of the largest is taken as active.
 _ACTIVE_DUAL_FRACTION = 1e-6
+# Under a deadline, OSQP gets the ADMM iterations the time left allows, but at least these
+# (an ADMM iterate is a usable proposal: the resolver checks it against the model).
+_MIN_ADMM_ITERATIONS = 25
+# First guess of one ADMM iteration's time before any solve measured it [s].
+_ADMM_ITERATION_GUESS_S = 1e-5
 
 
 @dataclass(frozen=True)
@@ -249,6 +255,10 @@ class ResolverQP:
         self.refined = 0
         self._zero_primal = np.zeros(nx)
         self._zero_dual = np.zeros(2 * nx)
+        self._max_iter = settings.max_iter
+        self._deadline_s = math.inf
+        #: Running estimate of one ADMM iteration's wall time [s] (from the solves so far).
+        self.admm_iteration_s = _ADMM_ITERATION_GUESS_S
 
     # -- writing the problem -------------------------------------------------------------------
     def linearise_and_fill(self, feedforward: np.ndarray, goal: GoalLinearisation,
@@ -347,13 +357,20 @@ class ResolverQP:
         return self._solver
 
     # -- solving -------------------------------------------------------------------------------
-    def solve(self) -> QPSolution:
+    def solve(self, deadline_s: float = math.inf) -> QPSolution:
         """Solve with the current values.
 
         The closed-form unconstrained minimiser when it is feasible (see
         :attr:`QPSettings.unconstrained_first`), else OSQP updated in place, checking its
         status.
+
+        Args:
+            deadline_s: ``time.perf_counter()`` value by which to be done: OSQP's iteration
+                cap is lowered to what the time left allows at the measured time per ADMM
+                iteration (at least 25 iterations; OSQP itself has no time limit in this
+                build).
         """
+        self._deadline_s = deadline_s
         n, nt = self.module_count, self._tilt_count
         if self.settings.unconstrained_first and self._unconstrained_is_feasible():
             self.unconstrained_steps += 1
@@ -397,9 +414,21 @@ class ResolverQP:
     def _set_tolerances(self, eps_abs: float, eps_rel: float) -> None:
         self._solver.update_settings(eps_abs=eps_abs, eps_rel=eps_rel)
 
+    def _iteration_cap(self) -> int:
+        """ADMM iterations allowed before the deadline of the current solve."""
+        if self._deadline_s == math.inf:
+            return self.settings.max_iter
+        left_s = self._deadline_s - time.perf_counter()
+        allowed = int(left_s / self.admm_iteration_s) if left_s > 0.0 else 0
+        return min(self.settings.max_iter, max(_MIN_ADMM_ITERATIONS, allowed))
+
     def _osqp(self) -> tuple:
         """One OSQP solve with the current values: (status value, text, x, y, iterations)."""
         a, nt = self.arrays, self._tilt_count
+        cap = self._iteration_cap()
+        if cap != self._max_iter:
+            self._solver.update_settings(max_iter=cap)
+            self._max_iter = cap
         if self._matrices_changed:   # a new P or A means a new KKT factorisation
             # A's values per column: a_values[2k + axis, 1 + b] = dP_kb / dalpha_axis.
             self._a_values[:nt, 1:] = a.dp_dtilt.transpose(0, 2, 1).reshape(nt, 3)
@@ -409,10 +438,15 @@ class ResolverQP:
             self._matrices_changed = False
         else:
             self._solver.update(q=a.gradient, l=a.lower, u=a.upper)
+        started_s = time.perf_counter()
         result = self._solver.solve(raise_error=False)
+        iterations = result.info.iter
+        if iterations >= 10:   # long enough to time the iterations, not the set-up
+            per_iteration_s = (time.perf_counter() - started_s) / iterations
+            self.admm_iteration_s += 0.2 * (per_iteration_s - self.admm_iteration_s)
         self.solves += 1
         self._solved_since_reset = True
-        return result.info.status_val, result.info.status, result.x, result.y, result.info.iter
+        return result.info.status_val, result.info.status, result.x, result.y, iterations
 
 
 def _usable(status_value: int, x: np.ndarray | None) -> bool:

@@ -9,8 +9,8 @@ from typing import Literal
 
 import numpy as np
 
-Status = Literal["reached", "clamped", "unreachable"]
-STATUSES: tuple[str, ...] = ("reached", "clamped", "unreachable")
+Status = Literal["reached", "clamped", "unreachable", "timed_out"]
+STATUSES: tuple[str, ...] = ("reached", "clamped", "unreachable", "timed_out")
 
 
 @dataclass(frozen=True)
@@ -51,7 +51,10 @@ class ResolverResult:
     """Outcome of :meth:`Resolver.solve`.
 
     Attributes:
-        status: ``reached``, ``clamped`` or ``unreachable`` (see the module docstring).
+        status: ``reached``, ``clamped``, ``unreachable`` or ``timed_out`` (the time budget
+            ran out before the goal was met or found out of reach: the targets are the best
+            feasible iterate so far, the residual says how far off it is); see
+            :mod:`pneutrunk.cascade.resolver.solver`.
         tilts_rad: ``(N, 2)`` tilts ``(alpha_x, alpha_y)`` [rad].
         stiffness_bar: ``(N,)`` aggregate pressures [bar].
         pressures_bar: ``(N, 3)`` feed-forward bellows pressures [bar].
@@ -68,6 +71,10 @@ class ResolverResult:
             (feasible for every constraint, so OSQP was not needed).
         qp_failures: Solves whose status was not usable (their step was discarded).
         solve_time_s: Wall time of the call [s].
+        restarts: Restarts from other starts after a stall short of the goal.
+        out_of_reach: The goal lies outside a provable bound of the chain's reach
+            (:mod:`pneutrunk.cascade.resolver.reach`): it is unreachable, and was not searched
+            for with restarts.
     """
 
     status: Status
@@ -85,6 +92,8 @@ class ResolverResult:
     unconstrained_steps: int
     qp_failures: int
     solve_time_s: float
+    restarts: int = 0
+    out_of_reach: bool = False
 
     @functools.cached_property
     def modules(self) -> tuple[ModuleTarget, ...]:

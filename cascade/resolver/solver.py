@@ -19,7 +19,8 @@ Status (:data:`STATUSES`): ``reached`` (the goal is met within the configured to
 every module runs at its requested stiffness), ``clamped`` (met, but limits moved at least
 one module's stiffness away from the request: the load rule, the ``P_agr`` range or the
 pressure band), ``unreachable`` (not met; the targets are the closest feasible ones found
-and the residual says how far off they are).
+and the residual says how far off they are), ``timed_out`` (the time budget of the call ran
+out first; the targets are the best feasible iterate so far, with its residual).
 
 Example::
 
@@ -67,6 +68,7 @@ from pneutrunk.cascade.resolver.qp import (
     StepLimits,
     StepStart,
 )
+from pneutrunk.cascade.resolver.reach import ReachBounds
 from pneutrunk.cascade.resolver.result import STATUSES, ModuleTarget, ResolverResult, Status
 
 __all__ = ["STATUSES", "InfeasibleStartError", "ModuleTarget", "Resolver", "ResolverResult",
@@ -132,6 +134,9 @@ class _Outcome:
     qp_failures: int
     started_s: float
     min_stiffness_bar: np.ndarray | None
+    timed_out: bool
+    out_of_reach: bool
+    restarts: int
 
 
 class Resolver:
@@ -181,6 +186,7 @@ class Resolver:
         self._restart_below_m = cfg.restart_below_mm * 1e-3
         self._restart_below_rad = math.radians(cfg.restart_below_deg)
         self._frame_cache: dict[str, int] = {}
+        self.reach = ReachBounds(chain)
         # Buffers of a step (rewritten by every step).
         self._margin = np.empty((n, 3))
         self._violation = np.empty((n, 3))
@@ -335,24 +341,38 @@ class Resolver:
 
     # -- the solve ----------------------------------------------------------------------------
     def solve(self, goal: Goal, initial_tilts_rad: np.ndarray | None = None,
-              initial_stiffness_bar: np.ndarray | None = None) -> ResolverResult:
+              initial_stiffness_bar: np.ndarray | None = None,
+              budget_s: float | None = None) -> ResolverResult:
         """Resolve one goal.
+
+        Restarts (from other starts, when the iteration stalls close to the goal) are for
+        cold solves: not when the goal is provably out of reach
+        (:class:`~pneutrunk.cascade.resolver.reach.ReachBounds`), nor when the solve is
+        warm-started near the goal (the start within ``restart_below_mm`` and
+        ``restart_below_deg`` of it, e.g. the last targets of a trajectory).
 
         Args:
             goal: A :class:`~pneutrunk.cascade.goals.PositionGoal`,
-            :class:`~pneutrunk.cascade.goals.PoseGoal` or
+                :class:`~pneutrunk.cascade.goals.PoseGoal` or
                 :class:`~pneutrunk.cascade.goals.AxisGoal`.
             initial_tilts_rad: Start ``(N, 2)`` [rad] (default zero tilt), e.g. the previous
                 targets or the measured tilts.
             initial_stiffness_bar: Start ``(N,)`` [bar] (default the requested stiffness).
+            budget_s: Time budget [s] (``None``: none). The solve returns within it plus
+                one iteration: if the goal is not met by then, with status ``timed_out``
+                and the best iterate found (feasible like every iterate) and its residual.
 
         Returns:
             The targets, predicted pressures, residual, iteration count, time and status.
 
         Raises:
-            GoalError: If the goal or the start has the wrong size or is not finite.
+            GoalError: If the goal or the start has the wrong size or is not finite, or the
+                budget is not a positive number.
         """
         started_s = time.perf_counter()
+        if budget_s is not None and not (budget_s > 0.0 and math.isfinite(budget_s)):
+            raise GoalError(f"budget_s must be a positive number of seconds, got {budget_s}")
+        deadline_s = math.inf if budget_s is None else started_s + budget_s
         n = self.module_count
         frame = self._frame(goal.frame)
         preferred = self._preferred_stiffness(goal)
@@ -364,6 +384,11 @@ class Resolver:
                                                         and np.all(np.isfinite(s0))):
             raise GoalError(f"initial tilts need {2 * n} and stiffness {n} finite values")
         current = self._start(tilts0.reshape(n, 2), s0)
+        out_of_reach = self.reach.out_of_reach(goal, frame, self._position_tolerance_m,
+                                               self._orientation_tolerance_rad)
+        allowed_restarts = 0 if out_of_reach else self.settings.restarts
+        warm = initial_tilts_rad is not None
+        timed_out = False
         preferred_in_range = np.clip(preferred, self._stiffness_lower_bar,
                                      self._stiffness_upper_bar)
 
@@ -373,6 +398,9 @@ class Resolver:
         damping = LevenbergMarquardt(self._damping)
         taken: _TakenStep | None = None
         best: _LocalMinimum | None = None
+        # The best iterate that carried its load, for a budget that runs out at one that
+        # does not (a step that raised P_agr towards the load minimum may not get there).
+        carried: _LocalMinimum | None = None
         run_best = math.inf
         stiffness_floor = self._stiffness_lower_bar
         goal_weights: np.ndarray | None = None
@@ -380,6 +408,10 @@ class Resolver:
         while True:
             q, pose, jac6 = self._kinematics(current.tilts, frame)
             term = goal.error_term(pose, jac6)
+            if warm:   # the first iterate is the start: is it near the goal?
+                warm = False
+                if self._near(term.position_error_m, term.orientation_error_rad):
+                    allowed_restarts = 0
             if goal_weights is None or goal_weights.size != term.error.size:
                 goal_weights = self._weights(goal, term.row_is_position)
             row_weights = goal_weights
@@ -410,14 +442,18 @@ class Resolver:
             pos_err, ori_err = term.position_error_m, term.orientation_error_rad
             met = pos_err <= self._position_tolerance_m and (
                 ori_err is None or ori_err <= self._orientation_tolerance_rad)
+            if load_ok and budget_s is not None and (carried is None or merit < carried.merit):
+                carried = _LocalMinimum(merit, current, pos_err, ori_err, stiffness_floor)
             stuck = (load_ok and stalls >= 4) or damping.exhausted
+            out_of_time = time.perf_counter() >= deadline_s
             if (load_ok and met) or iterations >= max_iter or stuck:
-                near = (pos_err <= self._restart_below_m and (
-                    ori_err is None or ori_err <= self._restart_below_rad)) or (
-                    best is not None and best.position_error_m <= self._restart_below_m and (
-                        best.orientation_error_rad is None
-                        or best.orientation_error_rad <= self._restart_below_rad))
-                if met or not stuck or restarts >= self.settings.restarts or not near:
+                near = self._near(pos_err, ori_err) or (
+                    best is not None and self._near(best.position_error_m,
+                                                    best.orientation_error_rad))
+                if met or not stuck or restarts >= allowed_restarts or not near:
+                    break
+                if out_of_time:   # a restart would be next
+                    timed_out = True
                     break
                 # A local minimum short of the goal (typically a singular configuration of
                 # the chain): remember it and restart from a deterministic perturbation.
@@ -431,12 +467,15 @@ class Resolver:
                 run_best = math.inf
                 stiffness_floor = self._stiffness_lower_bar
                 continue
+            if out_of_time:
+                timed_out = True
+                break
             iterations += 1
             if damping.mu is None:
                 damping.start(term.jacobian * row_weights[:, None])
             step = self._step(current, GoalLinearisation(
                 np.ascontiguousarray(term.jacobian), row_weights, term.error),
-                stiffness_floor, damping.mu)
+                stiffness_floor, damping.mu, deadline_s)
             if step is None:
                 failures += 1
                 damping.reject()
@@ -452,6 +491,12 @@ class Resolver:
             taken = _TakenStep(current, merit, predicted, term, row_weights, weighted_error, q,
                                pose.copy(), not load_ok)
             current = proposal
+        if timed_out:
+            met = met and load_ok
+        if timed_out and not load_ok and carried is not None:
+            current, pos_err, ori_err, merit = carried.iterate, carried.position_error_m, \
+                carried.orientation_error_rad, carried.merit
+            stiffness_floor, met = carried.stiffness_floor_bar, False
         if not met and best is not None and best.merit < merit:
             current, pos_err, ori_err = best.iterate, best.position_error_m, \
                 best.orientation_error_rad
@@ -464,7 +509,13 @@ class Resolver:
         return self._result(_Outcome(
             goal, current, preferred, pos_err, ori_err, met, iterations,
             self.qp.solves - solves0, self.qp.unconstrained_steps - shortcuts0, failures,
-            started_s, last_minimum[1] if last_minimum[0] is current.tilts else None))
+            started_s, last_minimum[1] if last_minimum[0] is current.tilts else None,
+            timed_out, out_of_reach, restarts))
+
+    def _near(self, position_error_m: float, orientation_error_rad: float | None) -> bool:
+        """Whether a residual is small enough for a restart to be worth it."""
+        return position_error_m <= self._restart_below_m and (
+            orientation_error_rad is None or orientation_error_rad <= self._restart_below_rad)
 
     def _restart_point(self, restarts: int, stiffness: np.ndarray) -> _Iterate:
         """A deterministic random start in the tilt box for restart number ``restarts``.
@@ -482,7 +533,7 @@ class Resolver:
         return self._start(mid + spread * half * u, stiffness)
 
     def _step(self, iterate: _Iterate, goal: GoalLinearisation, stiffness_floor: np.ndarray,
-              mu: float) -> tuple[_Iterate, float] | None:
+              mu: float, deadline_s: float) -> tuple[_Iterate, float] | None:
         """One QP step from feasible ``iterate``.
 
         Args:
@@ -490,6 +541,7 @@ class Resolver:
             goal: The goal error linearised there.
             stiffness_floor: ``(N,)`` lowest ``P_agr`` allowed [bar].
             mu: Levenberg-Marquardt damping.
+            deadline_s: ``time.perf_counter()`` by which the QP must be solved.
 
         Returns:
             The next feasible iterate and the merit decrease the linear model predicts for
@@ -509,7 +561,7 @@ class Resolver:
         for tightenings in range(_TIGHTENINGS + 1):
             if tightenings:
                 qp.refill_bounds(start, self._limits)
-            solution = qp.solve()
+            solution = qp.solve(deadline_s)
             if not solution.ok:
                 return None
             # Clip into the boxes and check every pressure against the model in one pass.
@@ -553,7 +605,7 @@ class Resolver:
         pose = self._data.oMf[self._frame(outcome.goal.frame)]
         clamped = np.abs(it.stiffness - outcome.preferred_stiffness_bar) > _STIFFNESS_TOL_BAR
         if not outcome.met:
-            status: Status = "unreachable"
+            status: Status = "timed_out" if outcome.timed_out else "unreachable"
         elif np.any(clamped):
             status = "clamped"
         else:
@@ -568,4 +620,5 @@ class Resolver:
                               iterations=outcome.iterations, qp_solves=outcome.qp_solves,
                               unconstrained_steps=outcome.unconstrained_steps,
                               qp_failures=outcome.qp_failures,
+                              restarts=outcome.restarts, out_of_reach=outcome.out_of_reach,
                               solve_time_s=time.perf_counter() - outcome.started_s)
