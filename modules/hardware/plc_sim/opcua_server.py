@@ -1,0 +1,222 @@
+"""The simulated PLC over OPC UA: an asyncua server with a B&R-style address space.
+
+Process variables live in the namespace ``http://br-automation.com/OpcUa/PLC/PV/`` under
+B&R-style string ids (``::AsGlobalPV:pressure_cmd_bar[0]``, one node per array element, as B&R
+serves them), built from the same :class:`~pneutrunk.modules.hardware.opcua.OpcUaNodeMap` the
+client uses. Another namespace is registered first, so the index is not the first free one
+and a client that hard-codes it fails.
+
+Security as configured: ``Basic256Sha256`` (SignAndEncrypt and Sign) with the server's
+certificate, and username/password users and/or trusted client certificates; or no security
+at all. The task (:class:`~pneutrunk.modules.hardware.plc_sim.twin_task.PlcTwin`) runs every
+10 ms on the server's event loop, reading the command nodes and writing the reading nodes
+directly in the address space.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from pneutrunk.modules.hardware.opcua import BR_PV_NAMESPACE_URI, STATUS_OK, OpcUaNodeMap
+from pneutrunk.modules.hardware.plc_sim.twin_task import TASK_PERIOD_S, PlcTwin
+
+#: The application URI the framework's OPC UA client presents (its certificate names it).
+CLIENT_APPLICATION_URI = "urn:freeopcua:client"
+SERVER_APPLICATION_URI = "urn:pneutrunk:plc-sim"
+#: A namespace registered before the PV namespace so its index is not a guessable constant.
+DECOY_NAMESPACE_URI = "urn:pneutrunk:plc-sim:system"
+
+
+@dataclass(frozen=True)
+class CertificateFiles:
+    """Self-signed certificates and keys for a server and a client.
+
+    Attributes:
+        server_certificate: Server certificate (DER).
+        server_key: Server private key (PEM).
+        client_certificate: Client certificate (DER).
+        client_key: Client private key (PEM).
+    """
+
+    server_certificate: Path
+    server_key: Path
+    client_certificate: Path
+    client_key: Path
+
+
+def generate_certificates(folder: Path, host: str = "localhost") -> CertificateFiles:
+    """Generate a server and a client certificate into ``folder`` (asyncua's helpers)."""
+    from asyncua.crypto.cert_gen import setup_self_signed_certificate
+    from cryptography.x509.oid import ExtendedKeyUsageOID
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    files = CertificateFiles(folder / "server_cert.der", folder / "server_key.pem",
+                             folder / "client_cert.der", folder / "client_key.pem")
+
+    async def make() -> None:
+        await setup_self_signed_certificate(
+            files.server_key, files.server_certificate, SERVER_APPLICATION_URI, host,
+            [ExtendedKeyUsageOID.SERVER_AUTH, ExtendedKeyUsageOID.CLIENT_AUTH],
+            {"commonName": "pneutrunk plc-sim"})
+        await setup_self_signed_certificate(
+            files.client_key, files.client_certificate, CLIENT_APPLICATION_URI, host,
+            [ExtendedKeyUsageOID.CLIENT_AUTH], {"commonName": "pneutrunk cascade"})
+
+    asyncio.run(make())
+    return files
+
+
+@dataclass(frozen=True)
+class OpcUaServerSettings:
+    """How the simulated PLC serves.
+
+    Attributes:
+        endpoint: URL to listen on, e.g. ``opc.tcp://127.0.0.1:4840``.
+        nodes: Node id templates (the client's).
+        secure: Serve only ``Basic256Sha256`` (needs ``certificate`` and ``private_key``);
+            False serves without security.
+        certificate: Server certificate file.
+        private_key: Server key file.
+        users: ``{username: password}`` accepted; empty with no trusted certificates
+            accepts anyone.
+        trusted_client_certificates: Client certificates accepted as user identities.
+    """
+
+    endpoint: str
+    nodes: OpcUaNodeMap = field(default_factory=OpcUaNodeMap)
+    secure: bool = False
+    certificate: Path | None = None
+    private_key: Path | None = None
+    users: dict[str, str] = field(default_factory=dict)
+    trusted_client_certificates: tuple[Path, ...] = ()
+
+
+def _user_manager(settings: OpcUaServerSettings):
+    """A user manager accepting the configured passwords and client certificates."""
+    from asyncua.crypto import uacrypto
+    from asyncua.crypto.permission_rules import User, UserRole
+    from asyncua.server.user_managers import UserManager
+
+    trusted = [uacrypto.der_from_x509(uacrypto.x509_from_der(p.read_bytes()))
+               for p in settings.trusted_client_certificates]
+    open_to_all = not settings.users and not trusted
+
+    class PlcUsers(UserManager):
+        def get_user(self, iserver, username=None, password=None, certificate=None):
+            if open_to_all:
+                return User(role=UserRole.User)
+            if username is not None:
+                ok = settings.users.get(username) == password
+                return User(role=UserRole.User, name=username) if ok else None
+            if certificate is not None and uacrypto.der_from_x509(certificate) in trusted:
+                return User(role=UserRole.User, name="certificate")
+            return None
+
+    return PlcUsers()
+
+
+async def serve_opcua(twin: PlcTwin, settings: OpcUaServerSettings,
+                      ready: Callable[[str], None] | None = None) -> str:
+    """Serve ``twin`` until its exit fault fires (or the task is cancelled).
+
+    Args:
+        twin: The PLC task.
+        settings: Endpoint, node map, security, users.
+        ready: Called with the endpoint once the server accepts connections.
+
+    Returns:
+        Why serving ended.
+    """
+    from asyncua import Server, ua
+
+    server = Server(user_manager=_user_manager(settings))
+    await server.init()
+    server.set_endpoint(settings.endpoint)
+    server.set_server_name("pneutrunk plc-sim")
+    await server.set_application_uri(SERVER_APPLICATION_URI)
+    if settings.secure:
+        if settings.certificate is None or settings.private_key is None:
+            raise ValueError("a secure server needs a certificate and a private key")
+        await server.load_certificate(str(settings.certificate))
+        await server.load_private_key(str(settings.private_key))
+        server.set_security_policy([ua.SecurityPolicyType.Basic256Sha256_SignAndEncrypt,
+                                    ua.SecurityPolicyType.Basic256Sha256_Sign])
+    else:
+        server.set_security_policy([ua.SecurityPolicyType.NoSecurity])
+    await server.register_namespace(DECOY_NAMESPACE_URI)
+    ns = await server.register_namespace(BR_PV_NAMESPACE_URI)
+    folder = await server.nodes.objects.add_folder(ua.NodeId("PLC", ns), "PLC")
+    nodes, slots = settings.nodes, twin.slot_count
+
+    async def variable(string_id: str, value: object, kind: ua.VariantType,
+                       writable: bool = False):
+        node = await folder.add_variable(ua.NodeId(string_id, ns),
+                                         ua.QualifiedName(string_id, ns),
+                                         ua.Variant(value, kind))
+        if writable:
+            await node.set_writable()
+        return node.nodeid
+
+    cmd = [await variable(nodes.expand(nodes.pressure_cmd_bar, k, b), 0.0,
+                          ua.VariantType.Float, True) for k in range(slots) for b in range(3)]
+    readback = [await variable(nodes.expand(nodes.pressure_bar, k, b), 0.0,
+                               ua.VariantType.Float) for k in range(slots) for b in range(3)]
+    tilt_x = [await variable(nodes.expand(nodes.tilt_x_deg, k), 0.0, ua.VariantType.Float)
+              for k in range(slots)]
+    tilt_y = [await variable(nodes.expand(nodes.tilt_y_deg, k), 0.0, ua.VariantType.Float)
+              for k in range(slots)]
+    if nodes.status:   # the simulated PLC never raises an alarm of its own
+        await variable(nodes.status, STATUS_OK, ua.VariantType.Int32)
+    if nodes.alarm:
+        await variable(nodes.alarm, "", ua.VariantType.String)
+
+    # Readings are served from the latest process image when a client reads them (no
+    # per-cycle writes into the address space: they cost the task ~2.5 ms per cycle).
+    current = {"image": twin.image}
+
+    def reader(value_of: Callable[[object], float]):
+        def callback(nodeid, attr):
+            return ua.DataValue(ua.Variant(float(value_of(current["image"])),
+                                           ua.VariantType.Float))
+        return callback
+
+    for k in range(slots):
+        server.set_attribute_value_callback(tilt_x[k], reader(lambda im, k=k: im.tilts_deg[k, 0]))
+        server.set_attribute_value_callback(tilt_y[k], reader(lambda im, k=k: im.tilts_deg[k, 1]))
+        for b in range(3):
+            server.set_attribute_value_callback(
+                readback[3 * k + b], reader(lambda im, k=k, b=b: im.pressures_bar[k, b]))
+
+    rejecting = False
+    async with server:
+        if ready is not None:
+            ready(settings.endpoint)
+        start = time.monotonic()
+        try:
+            while True:
+                if twin.should_exit():
+                    return f"exit after {twin.elapsed_s():.2f} s (--exit-after-s)"
+                if not rejecting and twin.writes_rejected():
+                    rejecting = True
+                    for node_id in cmd:   # the user may read but no longer write them
+                        await server.write_attribute_value(
+                            node_id, ua.DataValue(ua.Variant(ua.AccessLevel.CurrentRead.mask,
+                                                             ua.VariantType.Byte)),
+                            ua.AttributeIds.UserAccessLevel)
+                if not twin.drop():
+                    values = [server.read_attribute_value(n).Value.Value for n in cmd]
+                    twin.setpoints_bar = np.asarray(values, dtype=float).reshape(slots, 3)
+                    current["image"] = twin.tick()
+                else:
+                    twin.tick()   # a lost I/O cycle: the image is not exchanged
+                due = start + twin.cycles * TASK_PERIOD_S
+                await asyncio.sleep(max(0.0, due - time.monotonic()))
+        except asyncio.CancelledError:
+            return "cancelled"
