@@ -16,7 +16,9 @@ def register(subparsers: Subcommands) -> None:
         "demo", help="drive a simulated chain through scripted end-effector goals",
         description="Resolve a scripted sequence of end-effector goals (one unreachable, one "
                     "a stiffness change), drive the simulated chain to each in closed loop, "
-                    "and report the reached errors. Default chain: 3 simulated modules.")
+                    "and report the reached errors. Default chain: 3 simulated modules. Exit "
+                    "code 0 when every goal ends as expected, 1 when one does not, 2 on "
+                    "invalid input, 3 when a safety fault ended the run (as cascade run).")
     parser.add_argument("--config", type=Path, help="chain YAML (default: built-in 3 modules)")
     parser.add_argument("--no-viz", action="store_true", help="do not start MeshCat")
     parser.add_argument("--record", type=Path, metavar="FILE.html",
@@ -67,8 +69,10 @@ def load_chain_config(path: Path | None):
 
 def run_demo_command(args: argparse.Namespace) -> int:
     """Run ``cascade demo``."""
+    from pneutrunk.cascade.cli.cmd_run import report_fault
     from pneutrunk.cascade.demo import demo_goals, outcome_dict, run_demo
     from pneutrunk.cascade.model import build_chain
+    from pneutrunk.cascade.runtime.fault_policy import ChainFaultError
     from pneutrunk.cascade.runtime.runtime import Chain
     from pneutrunk.cascade.warmup import KernelWarmup
 
@@ -102,6 +106,8 @@ def run_demo_command(args: argparse.Namespace) -> int:
             if args.record is not None:
                 viewer.save_html(args.record)
             timing = chain.timing()
+    except ChainFaultError as fault:
+        return report_fault("demo", fault, args.json)
     finally:
         warmup.stop()
         if bar is not None:

@@ -11,6 +11,11 @@ from pneutrunk.cascade.cli import Subcommands
 from pneutrunk.cascade.cli.goal_args import add_goal_arguments, goal_from_args
 from pneutrunk.cascade.cli.output import format_table, print_json
 
+#: Exit code of a run a safety fault ended (``cascade run`` and ``cascade demo``): one line
+#: on stderr says what faulted, when, and the fault policy applied to every module; the run
+#: log holds every control cycle up to it and a ``fault`` record.
+EXIT_FAULT = 3
+
 
 def register(subparsers: Subcommands) -> None:
     """Add ``run``."""
@@ -20,7 +25,10 @@ def register(subparsers: Subcommands) -> None:
                     "to it in closed loop. With no --rpy-deg or --axis the goal is position "
                     "only. Exit code 0 when the goal is reached (or clamped: met with a "
                     "stiffness other than requested), 1 when it is unreachable or the closed "
-                    "loop missed it, 2 on an invalid config or argument.")
+                    "loop missed it, 2 on an invalid config or argument, 3 when a safety "
+                    "fault ended the run (one line on stderr: what faulted, when, and the "
+                    "config's fault_policy applied to every module; the run log keeps every "
+                    "cycle up to the fault), 130 on Ctrl-C, 143 on SIGTERM.")
     parser.add_argument("config", type=Path,
                         help="chain YAML, or 'default' for the built-in 3 modules")
     add_goal_arguments(parser)
@@ -41,6 +49,7 @@ def run_command(args: argparse.Namespace) -> int:
     from pneutrunk.cascade.cli.cmd_demo import exit_on_sigterm, load_chain_config, open_viewer
     from pneutrunk.cascade.demo import outcome_dict
     from pneutrunk.cascade.model import build_chain
+    from pneutrunk.cascade.runtime.fault_policy import ChainFaultError
     from pneutrunk.cascade.runtime.runtime import Chain
     from pneutrunk.modules.errors import InvalidInputError
 
@@ -63,6 +72,8 @@ def run_command(args: argparse.Namespace) -> int:
                 viewer.save_html(args.record)
             tilts_deg = np.degrees(chain.true_tilts_rad())
             targets_deg = np.degrees(chain.reference_tilts_rad)
+    except ChainFaultError as fault:
+        return report_fault("run", fault, args.json)
     finally:
         if viewer is not None:
             viewer.close()
@@ -86,3 +97,24 @@ def run_command(args: argparse.Namespace) -> int:
                              m["stiffness_bar"], " ".join(f"{p:.2f}" for p in m["pressures_bar"]))
                             for k, m in enumerate(modules)]))
     return 0 if outcome.status in ("reached", "clamped") else 1
+
+
+def report_fault(command: str, error, as_json: bool) -> int:
+    """Say in one line on stderr (and in the JSON object) why a fault ended the run.
+
+    Args:
+        command: The subcommand's name.
+        error: The :class:`~pneutrunk.cascade.runtime.fault_policy.ChainFaultError`.
+        as_json: Also print the fault as one JSON object on stdout.
+
+    Returns:
+        :data:`EXIT_FAULT`.
+    """
+    fault = error.fault
+    print(f"cascade {command}: {error}", file=sys.stderr)
+    if as_json:
+        print_json({"status": "fault", "reason": str(error), "t_s": round(fault.time_s, 6),
+                    "fault_policy": fault.policy,
+                    "faults": [{"module": f.module, "code": f.code, "message": f.message}
+                               for f in fault.origin]})
+    return EXIT_FAULT

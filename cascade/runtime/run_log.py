@@ -3,11 +3,13 @@
 Each line is one JSON object with a ``type``: ``header`` (first line: format, version,
 module count, rates), ``sample`` (time, and per module the tilt reference and measurement
 [deg], the commanded and read-back pressures [bar] and the stiffness target [bar]),
-``goal`` (an event: a goal started or ended, with its result) and ``end`` (last line of a
-run that closed normally, with the reason). Every record is flushed to the operating system
-when written, so a run that is interrupted keeps everything it recorded; :func:`read_run_log`
-skips a last line cut in the middle of writing and reports whether the ``end`` record is
-there.
+``goal`` (an event: a goal started or ended, with its result), ``fault`` (a module's fault
+that ended the run: module, code, message and the chain's fault policy; written after the
+sample of the cycle that saw it) and ``end`` (last line of a run that closed, with the
+reason: ``completed``, ``interrupted``, ``fault: ...`` or ``error: ...``). Every record is
+flushed to the operating system when written, so a run that is interrupted keeps everything
+it recorded; :func:`read_run_log` skips a last line cut in the middle of writing and reports
+whether the ``end`` record is there.
 """
 
 from __future__ import annotations
@@ -90,6 +92,19 @@ class RunLogWriter:
         record.update(fields)
         self._write(record)
 
+    def fault(self, time_s: float, module: str, code: str, message: str,
+              policy: str) -> None:
+        """Append a ``fault`` record.
+
+        Args:
+            time_s: Run time of the cycle that saw the fault [s].
+            module: Module name (``m2``), or ``loop`` for an overrun.
+            code: Fault code.
+            message: What was seen.
+            policy: The chain's fault policy applied.
+        """
+        self.event("fault", time_s, module=module, code=code, message=message, policy=policy)
+
     def close(self, reason: str = "completed") -> None:
         """Write the ``end`` record and close the file (idempotent)."""
         if self._file is None:
@@ -137,6 +152,11 @@ class RunLog:
     events: tuple[dict, ...]
     end: dict | None
     truncated_tail: bool
+
+    @property
+    def faults(self) -> tuple[dict, ...]:
+        """The ``fault`` records, in order."""
+        return tuple(e for e in self.events if e.get("type") == "fault")
 
 
 def read_run_log(path: str | Path) -> RunLog:

@@ -73,6 +73,9 @@ from pneutrunk.modules.hardware.sim import SimulatedChain
 RATE_FILTER_S = 0.05
 POSITION_TOLERANCE_MM = 2.0
 ORIENTATION_TOLERANCE_DEG = 1.0
+#: Settling threshold as a tilt [deg]: the tip error may be this angle seen from the base
+#: (0.39 mm for the 3-module chain, 0.8 mm for 6: a 6-module tip wanders ~1 mm at rest).
+SETTLE_TILT_DEG = 0.05
 #: The planner :meth:`Chain.move_to` uses unless told otherwise, as an entry-point value
 #: ``module:attribute`` (loaded by name: ``cascade`` must not import ``planners``).
 DEFAULT_PATH_PLANNER = "pneutrunk.planners.path:MinimumJerkPath"
@@ -173,14 +176,19 @@ class GoalOutcome:
         goal: The goal.
         status: ``reached``, ``clamped`` or ``unreachable`` from the resolver; ``missed``
             when the resolver met it (``reached`` or ``clamped``) but the closed loop ended
-            outside the tolerance (2 mm, 1 deg) or did not settle.
+            outside the tolerance (2 mm, 1 deg) over the settle window, or a module
+            faulted during the move.
         resolver_status: The resolver's own status of the goal.
         position_err_mm: Tip position error to the goal, measured on the chain [mm].
         orientation_err_deg: Orientation (or pointing-axis) error [deg]; ``None`` for a
             position-only goal.
         stiffness_bar: ``P_agr`` target of each module [bar].
         measured_p_agr_bar: Sum of each module's pressure readbacks at the end [bar].
-        settled: Whether every module's tilt settled within the time allowed.
+        commanded_pressures_bar: Per module, the three bellows pressures last commanded
+            (after the safety layer's clamps) [bar], bellows 1, 2, 3.
+        measured_pressures_bar: Per module, the three bellows pressure readbacks at the
+            end [bar].
+        settled: Whether the tip settled (:meth:`Chain.settle`) within the time allowed.
         duration_s: Time from the command to the end of settling [s].
         pressure_range_bar: ``(min, max)`` of every bellows pressure during the move [bar].
         faults: Faults latched by the safety layers during the move.
@@ -193,6 +201,8 @@ class GoalOutcome:
     orientation_err_deg: float | None
     stiffness_bar: tuple[float, ...]
     measured_p_agr_bar: tuple[float, ...]
+    commanded_pressures_bar: tuple[tuple[float, float, float], ...]
+    measured_pressures_bar: tuple[tuple[float, float, float], ...]
     settled: bool
     duration_s: float
     pressure_range_bar: tuple[float, float]
@@ -501,29 +511,62 @@ class Chain:
         """Run for ``duration_s`` of chain time [s]."""
         self.step(int(round(duration_s / self.control_period_s)))
 
-    def settle(self, timeout_s: float = 8.0, tolerance_deg: float = 0.05,
+    def settle(self, timeout_s: float = 8.0, tolerance_mm: float | None = None,
                hold_s: float = 0.5, window_s: float = 0.2) -> bool:
         """Run until settled (or ``timeout_s`` passes); returns whether it settled.
 
-        Settled: the path is done and every module's tilt error, averaged over ``window_s``,
-        stayed below ``tolerance_deg`` for ``hold_s``.
+        Judged on the tip, not on each module's tilt: the tool position computed from the
+        measured tilts, averaged over ``window_s``, is compared with the tool position of
+        the reference tilts. Settled: the path and every stiffness ramp are done and, for
+        ``hold_s``, that tip error stayed below ``tolerance_mm`` or within ``tolerance_mm``
+        of its value at the start of the hold (it has stopped changing: a module parked
+        short of a limit it cannot reach, its bellows saturated, does not count as
+        unsettled). ``None``: the tip's distance from the base at zero tilt times
+        :data:`SETTLE_TILT_DEG`.
         """
+        return self._settle(timeout_s, tolerance_mm, hold_s, window_s).settled
+
+    @property
+    def settle_tolerance_mm(self) -> float:
+        """The default settling threshold of the tip error [mm] (see :meth:`settle`)."""
+        reach_m = float(np.linalg.norm(self.built.model.tip_pose(
+            np.zeros((self.module_count, 2))).translation))
+        return math.radians(SETTLE_TILT_DEG) * reach_m * 1e3
+
+    def _settle(self, timeout_s: float, tolerance_mm: float | None, hold_s: float,
+                window_s: float) -> _Settling:
+        if tolerance_mm is None:
+            tolerance_mm = self.settle_tolerance_mm
         window = max(1, int(round(window_s / self.control_period_s)))
         hold = int(round(hold_s / self.control_period_s))
-        errors: list[np.ndarray] = []
+        model = self.built.model
+        tips_mm: list[np.ndarray] = []
+        true_tilts: list[np.ndarray] = []
+        anchor_mm: np.ndarray | None = None
         calm = 0
         for _ in range(int(round(timeout_s / self.control_period_s))):
             self.step()
-            errors.append(np.degrees(self.reference_tilts_rad - self.measured_tilts_rad))
-            del errors[:-window]
-            if self._motion is None and len(errors) == window and \
-                    np.max(np.abs(np.mean(errors, axis=0))) < tolerance_deg:
-                calm += 1
-                if calm >= hold:
-                    return True
-            else:
-                calm = 0
-        return False
+            tips_mm.append(model.tip_pose(self.measured_tilts_rad).translation * 1e3)
+            true_tilts.append(self.true_tilts_rad())
+            del tips_mm[:-window], true_tilts[:-window]
+            ramping = any(abs(c.stiffness_bar - c.stiffness_target_bar) > 1e-6
+                          for c in self.controllers)
+            if self._motion is not None or ramping or len(tips_mm) < window:
+                anchor_mm, calm = None, 0
+                continue
+            error_mm = np.mean(tips_mm, axis=0) - \
+                model.tip_pose(self.reference_tilts_rad).translation * 1e3
+            if anchor_mm is None:
+                anchor_mm = error_mm
+            small = float(np.linalg.norm(error_mm)) < tolerance_mm
+            steady = float(np.linalg.norm(error_mm - anchor_mm)) <= tolerance_mm
+            if not (small or steady):
+                anchor_mm, calm = error_mm, 0
+                continue
+            calm += 1
+            if calm >= hold:
+                return _Settling(True, tuple(true_tilts))
+        return _Settling(False, tuple(true_tilts) or (self.true_tilts_rad(),))
 
     def home(self, timeout_s: float = 6.0) -> bool:
         """Hold the zero tilts at the configured stiffness until settled."""
@@ -543,25 +586,32 @@ class Chain:
         if self.log is not None:
             self.log.event("goal_start", self.time_s, label=label, goal=_goal_dict(goal),
                            status=_status(result))
-        settled = self.settle(timeout_s)
-        pose = self.tip_pose()
-        pos_mm = goal.position_error_m(pose) * 1e3
-        ori = goal.orientation_error_rad(pose)
-        ori_deg = None if ori is None else math.degrees(ori)
-        resolver_status = _status(self.last_result)
-        status = resolver_status
-        if resolver_status in ("reached", "clamped") and not (
-                settled and pos_mm <= POSITION_TOLERANCE_MM
-                and (ori_deg is None or ori_deg <= ORIENTATION_TOLERANCE_DEG)):
-            status = "missed"
+        settling = self._settle(timeout_s, None, hold_s=0.5, window_s=0.2)
+        settled = settling.settled
+        # The error is the worst of the settle window's last samples (true tilts), so a
+        # swaying chain is not reported by one lucky instant.
+        poses = [self.tip_pose(t) for t in settling.true_tilts_rad]
+        pos_mm = max(goal.position_error_m(p) for p in poses) * 1e3
+        oris = [goal.orientation_error_rad(p) for p in poses]
+        ori_deg = None if oris[0] is None else math.degrees(max(oris))
         faults = tuple(f"{m.name}: {m.fault.code.value}: {m.fault.message}"
                        for m, before in zip(self.modules, faults_before, strict=True)
                        if m.counters.faults > before and m.fault is not None)
+        resolver_status = _status(self.last_result)
+        status = resolver_status
+        # Within tolerance after the settle window is reached, settled or not (a slow
+        # creep inside the tolerance is not a miss); a fault during the move is a miss.
+        if resolver_status in ("reached", "clamped") and (faults or not (
+                pos_mm <= POSITION_TOLERANCE_MM
+                and (ori_deg is None or ori_deg <= ORIENTATION_TOLERANCE_DEG))):
+            status = "missed"
         outcome = GoalOutcome(
             goal=goal, status=status, resolver_status=resolver_status,
             position_err_mm=float(pos_mm), orientation_err_deg=ori_deg,
             stiffness_bar=tuple(float(s) for s in self.stiffness_target_bar),
             measured_p_agr_bar=tuple(float(s) for s in self.readback_bar.sum(axis=1)),
+            commanded_pressures_bar=_per_module(self.command_bar),
+            measured_pressures_bar=_per_module(self.readback_bar),
             settled=settled, duration_s=self.time_s - t0,
             pressure_range_bar=(float(self._pressure_seen[0]), float(self._pressure_seen[1])),
             faults=faults)
@@ -582,6 +632,18 @@ class Chain:
         return TimingStats(int(t.size), period_ms, float(np.median(t)),
                            float(np.percentile(t, 99)), float(t.max()),
                            int(np.sum(t > period_ms)), self._task_cycles)
+
+
+@dataclass(frozen=True)
+class _Settling:
+    """What :meth:`Chain._settle` saw: whether it settled, the last window's true tilts."""
+
+    settled: bool
+    true_tilts_rad: tuple[np.ndarray, ...]
+
+
+def _per_module(pressures_bar: np.ndarray) -> tuple[tuple[float, float, float], ...]:
+    return tuple((float(p[0]), float(p[1]), float(p[2])) for p in pressures_bar)
 
 
 def _controller(ff, profile, stiffness_bar: float, gain_scale: float) -> FFvIController:

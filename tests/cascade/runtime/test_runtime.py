@@ -17,8 +17,7 @@ from pneutrunk.cascade.runtime.runtime import (
     load_path_planner,
 )
 from pneutrunk.modules.hardware.adapter import ModuleAdapter, ModuleReading
-from pneutrunk.modules.hardware.safety import FaultCode
-from pneutrunk.modules.hardware.sim import SimFaultInjection, SimulatedChain
+from pneutrunk.modules.hardware.sim import SimulatedChain
 
 PATTERN = ((4.0, -3.0), (-2.0, 3.5), (3.0, 2.0))
 
@@ -106,17 +105,6 @@ def test_interrupt_keeps_the_log(tmp_path) -> None:
         raise KeyboardInterrupt
     run = read_run_log(log)
     assert run.end["reason"] == "interrupted" and len(run.time_s) == 50
-
-
-def test_injected_link_loss_faults_only_that_module() -> None:
-    with Chain(ChainConfig(name="c3", module_count=3)) as chain:
-        chain.home()
-        chain.sim.inject(1, SimFaultInjection(link_lost=True))
-        outcome = chain.move_to(reachable_goal(chain), timeout_s=3.0)
-    assert chain.modules[1].fault.code is FaultCode.WATCHDOG
-    assert chain.modules[0].fault is None and chain.modules[2].fault is None
-    assert any(f.startswith("m2: watchdog") for f in outcome.faults)
-    assert outcome.status == "missed"
 
 
 class WallClockTwin(ModuleAdapter):
