@@ -147,11 +147,21 @@ class PoseGoal(_GoalBase):
         object.__setattr__(self, "rotation", r)
 
     @classmethod
-    def from_rpy(cls, position_m: tuple[float, float, float],
-                 rpy_rad: tuple[float, float, float], **kwargs: object) -> PoseGoal:
-        """Goal from fixed-axis roll, pitch, yaw (``pinocchio.rpy``) [rad]."""
+    def from_rpy_rad(cls, position_m: tuple[float, float, float],
+                     rpy_rad: tuple[float, float, float], **kwargs: object) -> PoseGoal:
+        """Goal from a position [m] and fixed-axis roll, pitch, yaw (``pinocchio.rpy``) [rad]."""
         return cls(position_m, rotation=pin.rpy.rpyToMatrix(*_vec3(rpy_rad, "rpy_rad")),
                    **kwargs)
+
+    @classmethod
+    def from_rpy_deg(cls, position_m: tuple[float, float, float],
+                     rpy_deg: tuple[float, float, float], **kwargs: object) -> PoseGoal:
+        """Goal from a position [m] and fixed-axis roll, pitch, yaw [deg] (``--rpy-deg``)."""
+        return cls.from_rpy_rad(position_m, tuple(np.radians(_vec3(rpy_deg, "rpy_deg"))),
+                                **kwargs)
+
+    #: The earlier name of :meth:`from_rpy_rad` (radians), kept for existing callers.
+    from_rpy = from_rpy_rad
 
     @classmethod
     def from_se3(cls, pose: pin.SE3, **kwargs: object) -> PoseGoal:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import math
 
 
 def add_goal_arguments(parser: argparse.ArgumentParser) -> None:
@@ -14,7 +13,8 @@ def add_goal_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--rpy-deg", type=float, nargs=3, metavar=("R", "P", "Y"),
                        help="tool orientation, fixed-axis roll-pitch-yaw [deg]")
     group.add_argument("--axis", type=float, nargs=3, metavar=("X", "Y", "Z"),
-                       help="direction the tool z axis should point to")
+                       help="direction the tool z axis should point to, in the world "
+                            "(any length; normalised) [1]")
 
 
 def goal_from_args(args: argparse.Namespace):  # noqa: ANN201 - a Goal
@@ -27,8 +27,8 @@ def goal_from_args(args: argparse.Namespace):  # noqa: ANN201 - a Goal
     requested = getattr(args, "stiffness_bar", None)
     stiffness = None if requested is None else tuple(requested)
     if args.rpy_deg is not None:
-        return PoseGoal.from_rpy(tuple(args.pose), tuple(math.radians(a) for a in args.rpy_deg),
-                                 stiffness_bar=stiffness)
+        return PoseGoal.from_rpy_deg(tuple(args.pose), tuple(args.rpy_deg),
+                                     stiffness_bar=stiffness)
     if args.axis is not None:
         return AxisGoal(tuple(args.pose), axis=tuple(args.axis), stiffness_bar=stiffness)
     return PositionGoal(tuple(args.pose), stiffness_bar=stiffness)
