@@ -29,6 +29,7 @@ from typing import Annotated, Any, Literal
 import yaml
 from pydantic import (
     BaseModel,
+    BeforeValidator,
     ConfigDict,
     Field,
     ValidationError,
@@ -38,6 +39,7 @@ from pydantic import (
 )
 
 from pneutrunk.cascade.errors import ConfigError
+from pneutrunk.modules.hardware.opcua import BR_PV_NAMESPACE_URI, OpcUaNodeMap
 from pneutrunk.modules.profile.parameters import available_profiles
 
 FF_DEFAULT = "default"
@@ -46,6 +48,173 @@ FF_TWIN = "twin"
 _STRICT = ConfigDict(strict=True, extra="forbid", frozen=True)
 Vec3 = Annotated[tuple[float, float, float], Field(strict=False)]
 Range = Annotated[tuple[float, float], Field(strict=False)]
+
+
+# -- hardware adapters ------------------------------------------------------------------------
+Port = Annotated[int, Field(ge=1, le=65535)]
+
+
+def _existing_file(value: str | None, info: ValidationInfo, what: str) -> str | None:
+    """``value`` resolved against the YAML file's folder; it must exist."""
+    if value is None:
+        return None
+    base = (info.context or {}).get("base_dir", Path.cwd())
+    path = Path(value) if Path(value).is_absolute() else Path(base) / value
+    if not path.is_file():
+        raise ValueError(f"{what} file '{value}' does not exist (looked for {path})")
+    return str(path.resolve())
+
+
+class SimAdapterConfig(BaseModel):
+    """The simulated twin (``adapter: sim`` or ``adapter: {kind: sim}``)."""
+
+    model_config = _STRICT
+
+    kind: Literal["sim"] = "sim"
+
+
+class OpcUaSecurityConfig(BaseModel):
+    """Security of an OPC UA link.
+
+    Attributes:
+        policy: ``Basic256Sha256``, or ``none`` (no signing or encryption; warns).
+        mode: ``SignAndEncrypt`` or ``Sign``.
+        certificate: The client's application certificate (relative to the YAML file).
+        private_key: Its private key (PEM).
+        server_certificate: The server certificate to trust (default: the one the server
+            presents in its endpoint list).
+        username: User name; without one the certificate is the user identity.
+        password_env: Environment variable holding the password (passwords are never in
+            the YAML).
+    """
+
+    model_config = _STRICT
+
+    policy: Literal["Basic256Sha256", "none"]
+    mode: Literal["SignAndEncrypt", "Sign"] = "SignAndEncrypt"
+    certificate: str | None = None
+    private_key: str | None = None
+    server_certificate: str | None = None
+    username: str | None = Field(default=None, min_length=1)
+    password_env: str | None = Field(default=None, pattern=r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+    @field_validator("certificate", "private_key", "server_certificate")
+    @classmethod
+    def _file_exists(cls, value: str | None, info: ValidationInfo) -> str | None:
+        return _existing_file(value, info, info.field_name.replace("_", " "))
+
+    @model_validator(mode="after")
+    def _complete(self) -> OpcUaSecurityConfig:
+        if self.policy != "none" and (self.certificate is None or self.private_key is None):
+            raise ValueError(f"policy {self.policy} needs 'certificate' and 'private_key' "
+                             "(the client's application certificate and key)")
+        if (self.username is None) != (self.password_env is None):
+            raise ValueError("give both 'username' and 'password_env', or neither")
+        return self
+
+
+class OpcUaNodesConfig(BaseModel):
+    """Node id templates of the PLC's variables (``{module}``, ``{bellows}``, ``{channel}``).
+
+    Attributes:
+        pressure_cmd_bar: Setpoint of a bellows [bar] (written).
+        pressure_bar: Readback of a bellows [bar].
+        tilt_x_deg: ``alpha_x`` of a module [deg].
+        tilt_y_deg: ``alpha_y`` of a module [deg].
+        status: PLC status word (subscribed; ``null``: none).
+        alarm: PLC alarm text (subscribed; ``null``: none).
+    """
+
+    model_config = _STRICT
+
+    pressure_cmd_bar: str = OpcUaNodeMap.pressure_cmd_bar
+    pressure_bar: str = OpcUaNodeMap.pressure_bar
+    tilt_x_deg: str = OpcUaNodeMap.tilt_x_deg
+    tilt_y_deg: str = OpcUaNodeMap.tilt_y_deg
+    status: str | None = OpcUaNodeMap.status
+    alarm: str | None = OpcUaNodeMap.alarm
+
+    @field_validator("*")
+    @classmethod
+    def _template(cls, value: str | None) -> str | None:
+        if value is not None:
+            try:
+                value.format(module=0, bellows=0, channel=0)
+            except (KeyError, IndexError, ValueError) as exc:
+                raise ValueError(f"node id template '{value}' may use only {{module}}, "
+                                 f"{{bellows}} and {{channel}} ({exc})") from None
+        return value
+
+
+class OpcUaAdapterConfig(BaseModel):
+    """A module on a PLC over OPC UA.
+
+    Attributes:
+        kind: ``opcua``.
+        endpoint: Server URL (``opc.tcp://host:port``).
+        security: ``none`` (spelled out) or the security settings; required.
+        namespace_uri: Namespace of the node ids (index looked up at connect).
+        nodes: Node id templates.
+        slot: The module's slot on the PLC (default: its place in the chain).
+        slot_count: Module slots the PLC serves.
+        request_timeout_s: Longest wait for one Read or Write [s].
+        connect_timeout_s: Longest wait for connecting [s].
+    """
+
+    model_config = _STRICT
+
+    kind: Literal["opcua"]
+    endpoint: str = Field(pattern=r"^opc\.tcp://[^\s/:]+(:\d+)?(/.*)?$")
+    security: OpcUaSecurityConfig | Literal["none"]
+    namespace_uri: str = Field(default=BR_PV_NAMESPACE_URI, min_length=1)
+    nodes: OpcUaNodesConfig = OpcUaNodesConfig()
+    slot: int | None = Field(default=None, ge=0)
+    slot_count: int = Field(default=7, ge=1, le=200)
+    request_timeout_s: float = Field(default=0.05, gt=0.0, le=10.0)
+    connect_timeout_s: float = Field(default=15.0, gt=0.0, le=120.0)
+
+
+class UdpAdapterConfig(BaseModel):
+    """A module on the PneuTrunk lab's UDP text link.
+
+    Attributes:
+        kind: ``udp``.
+        plc_address: The PLC's address.
+        plc_port: PLC port receiving setpoints.
+        plc_reading_port: PLC port sending readings (and receiving the replies).
+        pc_address: Local address to bind.
+        pc_port: Local port receiving readings.
+        scale_per_bar: PLC units per bar of a setpoint (required: the PLC program's choice).
+        plc_max_value: The PLC's clamp [PLC units] (default: 5 bar).
+        slot: The module's slot in the datagrams (default: its place in the chain).
+        slot_count: Slots per datagram (7 on the lab's PLC).
+        stale_after_s: A reading older than this is no answer [s].
+        connect_timeout_s: Longest wait for the first reading [s].
+    """
+
+    model_config = _STRICT
+
+    kind: Literal["udp"]
+    plc_address: str = Field(min_length=1)
+    plc_port: Port = 12050
+    plc_reading_port: Port = 12051
+    pc_address: str = "0.0.0.0"
+    pc_port: Port = 12050
+    scale_per_bar: float = Field(gt=0.0)
+    plc_max_value: int | None = Field(default=None, ge=1)
+    slot: int | None = Field(default=None, ge=0)
+    slot_count: int = Field(default=7, ge=1, le=200)
+    stale_after_s: float = Field(default=0.05, gt=0.0)
+    connect_timeout_s: float = Field(default=3.0, gt=0.0, le=120.0)
+
+
+def _adapter_kind(value: Any) -> Any:
+    """The old spelling ``adapter: sim`` is ``{kind: sim}``."""
+    return {"kind": value} if isinstance(value, str) else value
+
+
+AdapterConfig = Annotated[SimAdapterConfig | OpcUaAdapterConfig | UdpAdapterConfig,
+                          Field(discriminator="kind"), BeforeValidator(_adapter_kind)]
 
 
 class ModuleConfig(BaseModel):
@@ -57,7 +226,8 @@ class ModuleConfig(BaseModel):
         feedforward: ``"default"``, ``"twin"`` or a model file relative to the YAML file
             (stored resolved to an absolute path after validation).
         stiffness_bar: Preferred aggregate pressure ``P_agr`` [bar].
-        adapter: Hardware adapter (``"sim"``: the simulated twin).
+        adapter: Hardware adapter: ``sim`` (the simulated twin), ``{kind: opcua, ...}`` or
+            ``{kind: udp, ...}`` (:class:`OpcUaAdapterConfig`, :class:`UdpAdapterConfig`).
         tilt_limits_x_deg: Optional narrower ``alpha_x`` range (min, max) [deg].
         tilt_limits_y_deg: Optional narrower ``alpha_y`` range (min, max) [deg].
     """
@@ -67,7 +237,7 @@ class ModuleConfig(BaseModel):
     profile: str = "pneutrunk"
     feedforward: str = FF_DEFAULT
     stiffness_bar: float = Field(default=9.0, gt=0.0, le=15.0)
-    adapter: Literal["sim"] = "sim"
+    adapter: AdapterConfig = SimAdapterConfig()
     tilt_limits_x_deg: Range | None = None
     tilt_limits_y_deg: Range | None = None
 
@@ -260,6 +430,8 @@ class ChainConfig(BaseModel):
     Attributes:
         name: Robot name (URDF).
         module_count: Number of identical modules (>= 1).
+        adapter: The adapter of every module that names none (``None``: ``sim``); a
+            module's own or ``module_defaults``' adapter takes precedence.
         module_defaults: Per-module values applied before each entry's own.
         modules: The modules, base to tip.
         rates: Loop rates.
@@ -284,6 +456,7 @@ class ChainConfig(BaseModel):
 
     name: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_\-]+$")
     module_count: int | None = Field(default=None, ge=1, le=200)
+    adapter: AdapterConfig | None = None
     module_defaults: ModuleDefaults = ModuleDefaults()
     modules: tuple[ModuleConfig, ...] = Field(default=(), strict=False)
     rates: RatesConfig = RatesConfig()
@@ -309,6 +482,8 @@ class ChainConfig(BaseModel):
         defaults = data.get("module_defaults", {})
         if not isinstance(defaults, dict):
             return data  # the field validator reports the wrong type
+        if data.get("adapter") is not None and "adapter" not in defaults:
+            defaults = {**defaults, "adapter": data["adapter"]}
         out = dict(data)
         if has_count:
             count = data["module_count"]
@@ -402,8 +577,10 @@ def _describe(error: dict) -> str:
 
 def _clean_loc(loc: tuple) -> tuple:
     # pydantic inserts union member names (e.g. 'int') into locations; drop those.
-    return tuple(p for p in loc if not (isinstance(p, str) and p in ("int", "float", "str",
-                                                                     "none", "tuple")))
+    # The adapter union's tags ('opcua', ...), its members and validators name no field.
+    return tuple(p for p in loc if not (isinstance(p, str) and (
+        p in ("int", "float", "str", "none", "tuple", "sim", "opcua", "udp",
+              "OpcUaSecurityConfig") or p.startswith(("function-", "literal[")))))
 
 
 def _check_top_level_keys(data: dict, source: str, lines: dict[tuple, int]) -> None:
