@@ -18,6 +18,7 @@ def register(subparsers: Subcommands) -> None:
     from pneutrunk.modules.calibration.algorithm1 import Algorithm1Params
 
     d = Algorithm1Params()
+    d_region = _RegionDefaults()
     parser = subparsers.add_parser(
         "calibrate", help="fit a feed-forward model to a measured point cloud",
         description="Algorithm 1 over a reference grid at each aggregate level, a 2nd-order "
@@ -52,12 +53,30 @@ def register(subparsers: Subcommands) -> None:
                         default=d.increment_pressure_bar, help="Algorithm 1 incrementPressure")
     parser.add_argument("--acceptable-tol-deg", type=float, default=d.acceptable_tol_deg,
                         help="Algorithm 1 acceptableTol")
+    parser.add_argument("--region-margin-deg", type=float, default=d_region.margin_deg,
+                        help="shrink of each level's hull of the measured tilts, the validity "
+                             "region [deg] (default %(default)s: half the lab's 1-deg sensor "
+                             "step)")
+    parser.add_argument("--region-window-bar", type=float, default=d_region.window_bar,
+                        help="half width of the P_agr window of each level's hull [bar] "
+                             "(default %(default)s: half the paper's level step)")
     parser.add_argument("--report", help="write the accuracy report (JSON) here")
-    parser.add_argument("--plots", help="write the Algorithm 1 vs model plot (PNG) here")
+    parser.add_argument("--plots", help="directory for the PNG plots: Algorithm 1 vs model, and "
+                                        "the validity region of each level over the cloud")
     parser.add_argument("--no-anfis", action="store_true",
                         help="leave the ANFIS baseline out of the report")
     parser.add_argument("--json", action="store_true", help="print a JSON summary")
     parser.set_defaults(func=run_calibrate)
+
+
+class _RegionDefaults:
+    """The region defaults, read when the parser is built (no import at module load)."""
+
+    def __init__(self) -> None:
+        from pneutrunk.modules.calibration.validity import DEFAULT_MARGIN_DEG, DEFAULT_WINDOW_BAR
+
+        self.margin_deg = DEFAULT_MARGIN_DEG
+        self.window_bar = DEFAULT_WINDOW_BAR
 
 
 def parse_levels(text: str) -> tuple[float, ...]:
@@ -75,6 +94,17 @@ def parse_levels(text: str) -> tuple[float, ...]:
                                 "list of numbers") from None
 
 
+def _validity_summary(validity) -> dict:  # noqa: ANN001 - a calibration Validity
+    region = validity.region
+    out = {"p_agr_range_bar": list(validity.p_agr_range_bar),
+           "tilt_x_range_deg": list(validity.tilt_x_range_deg),
+           "tilt_y_range_deg": list(validity.tilt_y_range_deg)}
+    if region is not None:
+        out.update(region_levels=int(region.levels_bar.size), region_margin_deg=region.margin_deg,
+                   region_window_bar=region.window_bar)
+    return out
+
+
 def run_calibrate(args: argparse.Namespace) -> int:
     """Run ``cascade calibrate``."""
     from pneutrunk.modules.calibration.algorithm1 import Algorithm1Params
@@ -84,7 +114,11 @@ def run_calibrate(args: argparse.Namespace) -> int:
         ReferenceGrid,
         calibrate,
     )
-    from pneutrunk.modules.calibration.report import build_report, plot_algorithm1_vs_model
+    from pneutrunk.modules.calibration.report import (
+        build_report,
+        plot_algorithm1_vs_model,
+        plot_validity_regions,
+    )
 
     sheet: str | int = int(args.sheet) if args.sheet.isdigit() else args.sheet
     cloud = load_point_cloud(args.cloud, args.columns, header=args.header,
@@ -95,7 +129,8 @@ def run_calibrate(args: argparse.Namespace) -> int:
         levels_bar=parse_levels(args.levels),
         grid=ReferenceGrid(-args.grid_limit_deg, args.grid_limit_deg, args.grid_step_deg),
         algorithm1=Algorithm1Params(args.an_t_deg, args.aggr_t_bar, args.increment_angle_deg,
-                                    args.increment_pressure_bar, args.acceptable_tol_deg))
+                                    args.increment_pressure_bar, args.acceptable_tol_deg),
+        region_margin_deg=args.region_margin_deg, region_window_bar=args.region_window_bar)
     bar = progress_bar(len(settings.levels_bar), "calibrate", enabled=not args.json)
 
     def progress(done: int, total: int) -> None:
@@ -109,9 +144,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
     Path(args.output).parent.mkdir(parents=True, exist_ok=True)
     model.save(args.output)
     summary = {"output": args.output, "points": cloud.size, "dropped_rows": len(cloud.dropped),
-               "validity": {"p_agr_range_bar": list(model.validity.p_agr_range_bar),
-                            "tilt_x_range_deg": list(model.validity.tilt_x_range_deg),
-                            "tilt_y_range_deg": list(model.validity.tilt_y_range_deg)},
+               "validity": _validity_summary(model.validity),
                "levels_dropped_bar": list(result.dropped_levels_bar),
                "algorithm1_s": round(result.algorithm1_s, 3),
                "fitting_s": round(result.fitting_s, 3)}
@@ -129,12 +162,16 @@ def run_calibrate(args: argparse.Namespace) -> int:
     elif args.plots:
         summary["plot"] = str(plot_algorithm1_vs_model(
             model, cloud, Path(args.plots) / "algorithm1_vs_model.png", settings))
+    if args.plots:
+        summary["region_plot"] = str(plot_validity_regions(
+            model, cloud, Path(args.plots) / "validity_regions.png"))
     if args.json:
         print_json(summary)
         return 0
     v = model.validity
     print(f"wrote {args.output}: {cloud.size} points, valid for P_agr "
-          f"{v.p_agr_range_bar[0]:g}-{v.p_agr_range_bar[1]:g} bar, tilts "
+          f"{v.p_agr_range_bar[0]:g}-{v.p_agr_range_bar[1]:g} bar, tilts inside the measured "
+          f"region of each level (hull - {v.region.margin_deg:g} deg) within "
           f"{v.tilt_x_range_deg[0]:g}..{v.tilt_x_range_deg[1]:g} deg "
           f"(Algorithm 1 {result.algorithm1_s:.1f} s, fits {result.fitting_s:.2f} s)")
     if result.dropped_levels_bar:
@@ -155,4 +192,6 @@ def run_calibrate(args: argparse.Namespace) -> int:
         print(f"report written to {args.report}")
     if summary.get("plot"):
         print(f"plot written to {summary['plot']}")
+    if summary.get("region_plot"):
+        print(f"validity regions plotted in {summary['region_plot']}")
     return 0

@@ -8,7 +8,9 @@ the lab's PLC stores them. Internally the polynomial variable is the normalised
 converts to plain powers of ``P_agr`` in bar.
 
 The file format is JSON, versioned (:data:`FORMAT`, :data:`VERSION`), with the validity
-range and the provenance of the calibration.
+and the provenance of the calibration. Version 2 adds the validity *region* (a tilt polygon per
+aggregate level, :mod:`pneutrunk.modules.calibration.validity`); version 1 files (a box) are
+still read, and their validity stays the box.
 
 Eq. 10 is written once, here: :func:`surface_pressure` (the surface), :func:`surface_gradient`
 (its tilt derivatives), :func:`coefficient_at` and :func:`coefficient_slope` (a coefficient's
@@ -29,10 +31,13 @@ from numba import njit
 from numba.extending import register_jitable
 from numpy.polynomial import polynomial as npoly
 
+from pneutrunk.modules.calibration.validity import TiltRegion
 from pneutrunk.modules.errors import InvalidInputError, ModuleError
 
 FORMAT = "pneutrunk-cascade/feedforward"
-VERSION = 1
+VERSION = 2
+#: Versions this build reads (1: box validity only).
+READABLE_VERSIONS = (1, 2)
 SURFACE_TERMS = ("1", "ax", "ay", "ax^2", "ax*ay", "ay^2")
 POLY_ORDER = 7
 #: One module's model: ``coefficients`` ``(3, 6, 8)`` (bellows x surface term x power of the
@@ -186,21 +191,55 @@ class Validity:
         p_agr_range_bar: ``(min, max)`` aggregate pressure of the calibration levels [bar].
         tilt_x_range_deg: ``(min, max)`` of the reference grid in ``alpha_x`` [deg].
         tilt_y_range_deg: ``(min, max)`` of the reference grid in ``alpha_y`` [deg].
+        region: The tilt region the cloud supports per aggregate level (``None``: the box;
+            models of format version 1 have none).
     """
 
     p_agr_range_bar: tuple[float, float]
     tilt_x_range_deg: tuple[float, float]
     tilt_y_range_deg: tuple[float, float]
+    region: TiltRegion | None = None
 
     def contains(self, alpha_x_deg: np.ndarray | float, alpha_y_deg: np.ndarray | float,
                  p_agr_bar: np.ndarray | float) -> np.ndarray:
-        """Boolean mask of the inputs inside the validity box."""
+        """Boolean mask of the inputs inside the validity (the region, else the box)."""
         ax, ay, pa = np.broadcast_arrays(np.asarray(alpha_x_deg, float),
                                          np.asarray(alpha_y_deg, float),
                                          np.asarray(p_agr_bar, float))
+        in_range = (self.p_agr_range_bar[0] - 1e-9 <= pa) & (pa <= self.p_agr_range_bar[1] + 1e-9)
+        if self.region is not None:
+            return in_range & self.region.contains(ax, ay, pa)
         return ((self.tilt_x_range_deg[0] <= ax) & (ax <= self.tilt_x_range_deg[1])
                 & (self.tilt_y_range_deg[0] <= ay) & (ay <= self.tilt_y_range_deg[1])
-                & (self.p_agr_range_bar[0] <= pa) & (pa <= self.p_agr_range_bar[1]))
+                & in_range)
+
+    def describe(self) -> str:
+        """One line for messages: the ``P_agr`` range and the tilt box or region."""
+        p = f"P_agr {self.p_agr_range_bar[0]:g}-{self.p_agr_range_bar[1]:g} bar"
+        if self.region is not None:
+            return (f"{p}, the measured tilt region of each level (hull shrunk by "
+                    f"{self.region.margin_deg:g} deg) within alpha_x "
+                    f"{self.tilt_x_range_deg[0]:g}..{self.tilt_x_range_deg[1]:g} deg, alpha_y "
+                    f"{self.tilt_y_range_deg[0]:g}..{self.tilt_y_range_deg[1]:g} deg")
+        return (f"{p}, alpha_x {self.tilt_x_range_deg[0]:g}..{self.tilt_x_range_deg[1]:g} "
+                f"deg, alpha_y {self.tilt_y_range_deg[0]:g}..{self.tilt_y_range_deg[1]:g} deg")
+
+    def to_dict(self) -> dict:
+        """JSON-ready dictionary (the file's ``validity`` field)."""
+        out = {"p_agr_range_bar": list(self.p_agr_range_bar),
+               "tilt_x_range_deg": list(self.tilt_x_range_deg),
+               "tilt_y_range_deg": list(self.tilt_y_range_deg)}
+        if self.region is not None:
+            out["region"] = self.region.to_dict()
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Validity:
+        """Rebuild from :meth:`to_dict` output (``region`` optional)."""
+        region = TiltRegion.from_dict(data["region"]) if "region" in data else None
+        return cls(tuple(float(v) for v in data["p_agr_range_bar"]),
+                   tuple(float(v) for v in data["tilt_x_range_deg"]),
+                   tuple(float(v) for v in data["tilt_y_range_deg"]), region)
 
 
 @dataclass(frozen=True)
@@ -320,11 +359,7 @@ class FeedForwardModel:
             "poly_order": POLY_ORDER,
             "p_agr_centre_bar": self.p_agr_centre_bar,
             "p_agr_half_span_bar": self.p_agr_half_span_bar,
-            "validity": {
-                "p_agr_range_bar": list(v.p_agr_range_bar),
-                "tilt_x_range_deg": list(v.tilt_x_range_deg),
-                "tilt_y_range_deg": list(v.tilt_y_range_deg),
-            },
+            "validity": v.to_dict(),
             "coefficients": self.coefficients.tolist(),
             "provenance": self.provenance,
         }
@@ -338,20 +373,19 @@ class FeedForwardModel:
         """
         if not isinstance(data, dict) or data.get("format") != FORMAT:
             raise FeedForwardFileError(source, f"not a feed-forward model (format != {FORMAT!r})")
-        if data.get("version") != VERSION:
+        if data.get("version") not in READABLE_VERSIONS:
             raise FeedForwardFileError(
-                source, f"unsupported version {data.get('version')!r}; this build reads {VERSION}")
+                source, f"unsupported version {data.get('version')!r}; this build reads "
+                f"{', '.join(str(v) for v in READABLE_VERSIONS)}")
         try:
-            v = data["validity"]
             return cls(
                 coefficients=np.array(data["coefficients"], dtype=float),
                 p_agr_centre_bar=float(data["p_agr_centre_bar"]),
                 p_agr_half_span_bar=float(data["p_agr_half_span_bar"]),
-                validity=Validity(tuple(v["p_agr_range_bar"]), tuple(v["tilt_x_range_deg"]),
-                                  tuple(v["tilt_y_range_deg"])),
+                validity=Validity.from_dict(data["validity"]),
                 provenance=dict(data.get("provenance", {})),
             )
-        except (KeyError, TypeError, ValueError) as exc:
+        except (KeyError, TypeError, ValueError, InvalidInputError) as exc:
             raise FeedForwardFileError(source, f"malformed model: {exc}") from None
 
     def save(self, path: str | Path) -> None:
@@ -393,8 +427,16 @@ def load_default_model(profile_name: str = "pneutrunk") -> FeedForwardModel:
 
 def fit_coefficient_polynomials(levels_bar: np.ndarray, surface_coeffs: np.ndarray,
                                 validity: Validity, provenance: dict,
-                                weights: np.ndarray | None = None) -> FeedForwardModel:
+                                weights: np.ndarray | None = None,
+                                grams: np.ndarray | None = None) -> FeedForwardModel:
     """Second regression step: each surface coefficient as a 7th-order polynomial of P_agr.
+
+    Without ``grams`` the polynomials fit the first-step coefficients themselves. With them,
+    each level's term is the mean squared difference of the two *surfaces* over the nodes the
+    level was fitted on, ``(c(s_l) - c_l)^T G_l (c(s_l) - c_l)`` with ``G_l`` the normalised
+    Gram matrix of eq. 10's basis there: a level whose region is small then pins the model
+    only where its region is, instead of pulling every coefficient towards values that
+    region does not determine.
 
     Args:
         levels_bar: Aggregate pressure levels ``(L,)`` [bar], ``L >= 8``.
@@ -403,6 +445,7 @@ def fit_coefficient_polynomials(levels_bar: np.ndarray, surface_coeffs: np.ndarr
         provenance: Provenance to record.
         weights: Optional least-squares weight of each level ``(L,)`` (e.g. the inverse
             variance of its first-step fit); ``None`` weighs all levels equally.
+        grams: Optional ``(L, 6, 6)`` ``B_l^T B_l / n_l`` of each level's fitting nodes.
 
     Returns:
         The fitted model.
@@ -415,13 +458,31 @@ def fit_coefficient_polynomials(levels_bar: np.ndarray, surface_coeffs: np.ndarr
     half = 0.5 * (levels.max() - levels.min())
     s = (levels - centre) / half
     vander = s[:, None] ** np.arange(POLY_ORDER + 1)
-    flat = np.asarray(surface_coeffs, float).reshape(levels.size, -1)
+    surface = np.asarray(surface_coeffs, float)
+    w = np.ones(levels.size)
     if weights is not None:
         w = np.asarray(weights, dtype=float)
         if w.shape != levels.shape or not np.all(np.isfinite(w)) or np.any(w < 0):
             raise InvalidInputError("weights", "need one finite weight >= 0 per level")
+    terms, powers = len(SURFACE_TERMS), POLY_ORDER + 1
+    if grams is None:
         root = np.sqrt(w)[:, None]
-        vander, flat = vander * root, flat * root
-    sol, *_ = np.linalg.lstsq(vander, flat, rcond=None)
-    coeffs = sol.T.reshape(3, len(SURFACE_TERMS), POLY_ORDER + 1)
+        sol, *_ = np.linalg.lstsq(vander * root, surface.reshape(levels.size, -1) * root,
+                                  rcond=None)
+        coeffs = sol.T.reshape(3, terms, powers)
+        return FeedForwardModel(coeffs, float(centre), float(half), validity, provenance)
+    g = np.asarray(grams, dtype=float)
+    if g.shape != (levels.size, terms, terms) or not np.all(np.isfinite(g)):
+        raise InvalidInputError("grams", f"expected ({levels.size}, 6, 6) finite matrices")
+    # Unknowns x[j * 8 + k] (term j, power k); level l's coefficients are M_l x with
+    # M_l = I_6 (x) v_l^T. Rows sqrt(w_l) R_l M_l x = sqrt(w_l) R_l c_l with G_l = R_l^T R_l.
+    design, target = [], []
+    for lv in range(levels.size):
+        eig, vec = np.linalg.eigh(0.5 * (g[lv] + g[lv].T))
+        root = np.sqrt(np.clip(eig, 0.0, None) * w[lv])[:, None] * vec.T     # (6, 6)
+        design.append(np.kron(root, vander[lv][None, :]))                    # (6, 48)
+        target.append(surface[lv] @ root.T)                                  # (3, 6)
+    sol, *_ = np.linalg.lstsq(np.concatenate(design), np.concatenate(target, axis=1).T,
+                              rcond=None)                                     # (48, 3)
+    coeffs = sol.T.reshape(3, terms, powers)
     return FeedForwardModel(coeffs, float(centre), float(half), validity, provenance)

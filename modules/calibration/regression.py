@@ -44,6 +44,14 @@ from pneutrunk.modules.calibration.feedforward import (
     surface_basis,
 )
 from pneutrunk.modules.calibration.pointcloud import PointCloud
+from pneutrunk.modules.calibration.validity import (
+    DEFAULT_MARGIN_DEG,
+    DEFAULT_WINDOW_BAR,
+    RegionLevel,
+    TiltRegion,
+    level_polygon,
+    region_from_levels,
+)
 from pneutrunk.modules.errors import InvalidInputError
 from pneutrunk.modules.profile.parameters import ModuleProfile
 
@@ -59,6 +67,8 @@ def level_range(start_bar: float, stop_bar: float, step_bar: float) -> tuple[flo
 
 
 DEFAULT_LEVELS_BAR = level_range(3.6, 15.0, 0.6)
+# Fewest grid nodes a quadratic surface (six coefficients) is fitted on.
+_MIN_REGION_NODES = 12
 
 
 @dataclass(frozen=True)
@@ -107,6 +117,13 @@ class CalibrationSettings:
         max_surface_rms_ratio: Largest first-step RMS residual (worst bellows) of a level
             inside the validity, relative to the median over the supported levels.
         surface_rms_floor_bar: RMS residual that always passes that test [bar].
+        region_margin_deg: Shrink of each level's hull of the cloud's tilts [deg]
+            (:mod:`pneutrunk.modules.calibration.validity`).
+        region_window_bar: Half width of the aggregate window of each level's hull [bar].
+        min_region_inradius_deg: Smallest disc a level's region must hold for its surface
+            to be fitted there [deg] (default: Algorithm 1's default plane tolerance, so a
+            region is more than one Algorithm 1 neighbourhood); a smaller region is fitted
+            on the whole grid, as in the paper, and lies outside the validity.
     """
 
     levels_bar: tuple[float, ...] = DEFAULT_LEVELS_BAR
@@ -116,6 +133,9 @@ class CalibrationSettings:
     min_support_fraction: float = 0.95
     max_surface_rms_ratio: float = 3.0
     surface_rms_floor_bar: float = 0.01
+    region_margin_deg: float = DEFAULT_MARGIN_DEG
+    region_window_bar: float = DEFAULT_WINDOW_BAR
+    min_region_inradius_deg: float = 1.5
 
     def __post_init__(self) -> None:
         levels = np.asarray(self.levels_bar, dtype=float)
@@ -126,6 +146,10 @@ class CalibrationSettings:
                                     "the 7th-order second step")
         if not 0 < self.min_support_fraction <= 1:
             raise InvalidInputError("min_support_fraction", "must be in (0, 1]")
+        if not (np.isfinite(self.region_margin_deg) and self.region_margin_deg >= 0):
+            raise InvalidInputError("region_margin_deg", "must be finite and >= 0")
+        if not (np.isfinite(self.region_window_bar) and self.region_window_bar > 0):
+            raise InvalidInputError("region_window_bar", "must be finite and > 0")
 
     def to_dict(self) -> dict:
         """Plain dictionary (for provenance)."""
@@ -134,7 +158,10 @@ class CalibrationSettings:
                 "support_aggr_tol_bar": self.support_aggr_tol_bar,
                 "min_support_fraction": self.min_support_fraction,
                 "max_surface_rms_ratio": self.max_surface_rms_ratio,
-                "surface_rms_floor_bar": self.surface_rms_floor_bar}
+                "surface_rms_floor_bar": self.surface_rms_floor_bar,
+                "region_margin_deg": self.region_margin_deg,
+                "region_window_bar": self.region_window_bar,
+                "min_region_inradius_deg": self.min_region_inradius_deg}
 
 
 @dataclass(frozen=True)
@@ -148,6 +175,9 @@ class LevelFit:
         supported_fraction: Fraction of grid nodes supported by the cloud.
         median_growth_steps: Median number of Algorithm 1 tolerance growths.
         max_growth_steps: Largest number of growths.
+        region_nodes: Grid nodes inside the level's region, the nodes its surface was
+            fitted on (0: the region is too small and the whole grid was used).
+        region_inradius_deg: Radius of the largest disc inside the level's region [deg].
     """
 
     level_bar: float
@@ -156,6 +186,8 @@ class LevelFit:
     supported_fraction: float
     median_growth_steps: float
     max_growth_steps: int
+    region_nodes: int = 0
+    region_inradius_deg: float = 0.0
 
     def to_dict(self) -> dict:
         """JSON-ready dictionary (coefficients left out: the model holds them)."""
@@ -163,7 +195,9 @@ class LevelFit:
                 "rms_residual_bar": [round(float(v), 6) for v in self.rms_residual_bar],
                 "supported_fraction": round(self.supported_fraction, 4),
                 "median_growth_steps": self.median_growth_steps,
-                "max_growth_steps": self.max_growth_steps}
+                "max_growth_steps": self.max_growth_steps,
+                "region_nodes": self.region_nodes,
+                "region_inradius_deg": round(self.region_inradius_deg, 4)}
 
 
 @dataclass(frozen=True)
@@ -227,31 +261,53 @@ def calibrate(cloud: PointCloud, settings: CalibrationSettings = CalibrationSett
                                 f"{POLY_ORDER + 1}")
     ax, ay = settings.grid.nodes_deg()
     basis = surface_basis(ax, ay)
-    # The grid is the same at every level: factor the least-squares problem once.
-    q_mat, r_mat = np.linalg.qr(basis)
+    grid = settings.grid
+    box = np.array([[grid.min_deg, grid.max_deg], [grid.min_deg, grid.max_deg]])
     a1 = settings.algorithm1
     fits: list[LevelFit] = []
+    polygons: list[RegionLevel] = []
+    grams: list[np.ndarray] = []
     t_alg = t_fit = 0.0
+    agr = cloud.aggregate_bar
     for i, level in enumerate(levels):
         t0 = time.perf_counter()
-        res = extract_pressures(cloud, ax, ay, level, a1)
+        polygon = level_polygon(cloud.tilts_deg, agr, level, box, settings.region_margin_deg,
+                                settings.region_window_bar)
+        inside = np.zeros(ax.size, dtype=bool)
+        if polygon.support_deg is not None:
+            inside = _polygon_region(polygon, box).contains(ax, ay, level)
+        if (polygon.inradius_deg < settings.min_region_inradius_deg
+                or inside.sum() < _MIN_REGION_NODES):
+            inside[:] = True      # too small a region to fit six coefficients on: whole grid
+            region_nodes = 0
+        else:
+            region_nodes = int(inside.sum())
+        res = extract_pressures(cloud, ax[inside], ay[inside], level, a1)
         t1 = time.perf_counter()
-        coeffs = np.linalg.solve(r_mat, q_mat.T @ res.pressures_bar).T  # (3, 6)
-        resid = res.pressures_bar - basis @ coeffs.T
+        # Least squares on the region's nodes only: outside them Algorithm 1 borrows points
+        # of other aggregate pressures and would bend the surface where the model is used.
+        coeffs = np.linalg.lstsq(basis[inside], res.pressures_bar, rcond=None)[0].T  # (3, 6)
+        resid = res.pressures_bar - basis[inside] @ coeffs.T
         t_fit += time.perf_counter() - t1
         t_alg += t1 - t0
         supported = a1.aggr_t_at(res.growth_steps) <= settings.support_aggr_tol_bar + 1e-12
+        grams.append(basis[inside].T @ basis[inside] / inside.sum())
         fits.append(LevelFit(level, coeffs, np.sqrt(np.mean(resid ** 2, axis=0)),
                              float(np.mean(supported)), float(np.median(res.growth_steps)),
-                             int(res.growth_steps.max())))
+                             int(res.growth_steps.max()), region_nodes,
+                             polygon.inradius_deg))
+        polygons.append(polygon)
         if progress is not None:
             progress(i + 1, len(levels))
-    supported = [f.supported_fraction >= settings.min_support_fraction for f in fits]
+    supported = [f.supported_fraction >= settings.min_support_fraction and f.region_nodes > 0
+                 for f in fits]
     worst_rms = np.array([float(f.rms_residual_bar.max()) for f in fits])
     if not any(supported):
         raise InvalidInputError("cloud", "no aggregate level is supported by the cloud on "
-                                f">= {settings.min_support_fraction:.0%} of the grid; use a "
-                                "smaller grid or a denser cloud")
+                                f">= {settings.min_support_fraction:.0%} of its region's grid "
+                                "nodes (a region holding a disc of "
+                                f"{settings.min_region_inradius_deg:g} deg); use a denser "
+                                "cloud")
     # The floor keeps exact (synthetic) clouds, whose residuals are round-off, all valid.
     rms_limit = max(settings.max_surface_rms_ratio * float(np.median(worst_rms[supported])),
                     settings.surface_rms_floor_bar)
@@ -259,8 +315,11 @@ def calibrate(cloud: PointCloud, settings: CalibrationSettings = CalibrationSett
     p_range = valid_range(levels, valid)
     if p_range is None:  # pragma: no cover - the median level always passes
         raise InvalidInputError("cloud", "no valid aggregate level")
-    grid = settings.grid
-    validity = Validity(p_range, (grid.min_deg, grid.max_deg), (grid.min_deg, grid.max_deg))
+    in_range = [p_range[0] - 1e-9 <= lv <= p_range[1] + 1e-9 for lv in levels]
+    region = region_from_levels([p for p, ok in zip(polygons, in_range, strict=True) if ok],
+                                box, settings.region_margin_deg, settings.region_window_bar)
+    validity = Validity(p_range, (grid.min_deg, grid.max_deg), (grid.min_deg, grid.max_deg),
+                        region)
     provenance = {
         "method": "Algorithm 1 over the reference grid, 2nd-order surface per level and "
                   "bellows, 7th-order polynomial of P_agr per coefficient (paper 4.1)",
@@ -272,23 +331,41 @@ def calibrate(cloud: PointCloud, settings: CalibrationSettings = CalibrationSett
         "levels_used_bar": list(levels),
         "levels_dropped_bar": list(dropped),
         "level_fits": [f.to_dict() for f in fits],
-        "validity_rule": "P_agr range: widest run of consecutive levels whose grid is "
-                         f">= {settings.min_support_fraction:.0%} supported (region found "
+        "validity_rule": "tilt region per level: convex hull of the cloud's tilts within "
+                         f"{settings.region_window_bar:g} bar of the level, shrunk by "
+                         f"{settings.region_margin_deg:g} deg, cut to the grid; P_agr range: "
+                         "widest run of consecutive levels whose region holds a disc of "
+                         f"{settings.min_region_inradius_deg:g} deg, "
+                         f">= {settings.min_support_fraction:.0%} of them supported (region found "
                          f"with aggrT <= {settings.support_aggr_tol_bar:g} bar) and whose "
                          "surface RMS residual is <= "
                          f"{settings.max_surface_rms_ratio:g} x the supported levels' median "
                          f"({rms_limit:.4f} bar)",
-        "second_step_weights": "inverse variance of each level's surface fit",
+        "second_step_weights": "inverse variance of each level's surface fit; each level's "
+                               "surface matched over its region's grid nodes (Gram "
+                               "matrix); levels without a region left out",
         "tool": f"pneutrunk-cascade {_version()}",
     }
     t1 = time.perf_counter()
     # Inverse-variance weights; the floor keeps exact (synthetic) fits finite and equal.
     variance = np.array([max(float(np.mean(f.rms_residual_bar ** 2)), 1e-8) for f in fits])
-    model = fit_coefficient_polynomials(np.array(levels), np.array([f.coefficients
-                                                                     for f in fits]),
-                                        validity, provenance, weights=1.0 / variance)
+    # Levels without a region of their own (fitted on the whole grid from borrowed points)
+    # stay out of the second step when enough others remain.
+    used = np.array([f.region_nodes > 0 for f in fits])
+    if used.sum() < POLY_ORDER + 1:
+        used[:] = True
+    model = fit_coefficient_polynomials(np.array(levels)[used],
+                                        np.array([f.coefficients for f in fits])[used],
+                                        validity, provenance, weights=1.0 / variance[used],
+                                        grams=np.array(grams)[used])
     t_fit += time.perf_counter() - t1
     return CalibrationResult(model, tuple(fits), dropped, t_alg, t_fit)
+
+
+def _polygon_region(polygon: RegionLevel, box: np.ndarray) -> TiltRegion:
+    """A one-level :class:`TiltRegion` of a polygon (to test grid nodes against it)."""
+    return TiltRegion(np.array([polygon.level_bar]), polygon.support_deg[None],
+                      polygon.centre_deg[None], box, 0.0, 0.0)
 
 
 def _version() -> str:

@@ -327,6 +327,70 @@ def plot_algorithm1_vs_model(model: FeedForwardModel, cloud: PointCloud, path: s
     return out
 
 
+def plot_validity_regions(model: FeedForwardModel, cloud: PointCloud, path: str | Path,
+                          max_panels: int = 12) -> Path:
+    """PNG of the validity region of each level over the cloud's tilts in its window.
+
+    Args:
+        model: A model whose validity has a region (format version 2).
+        cloud: The cloud it was calibrated from.
+        path: PNG file to write.
+        max_panels: Most levels drawn (evenly picked from the region's levels).
+
+    Raises:
+        InvalidInputError: If the model has no region (a version-1 box validity).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")  # headless; must precede pyplot
+    import matplotlib.pyplot as plt
+
+    region = model.validity.region
+    if region is None:
+        raise InvalidInputError("model", "its validity is a box (format version 1): no region "
+                                "to plot; recalibrate with this version")
+    levels = region.levels_bar
+    pick = np.unique(np.round(np.linspace(0, levels.size - 1, min(max_panels, levels.size)))
+                     .astype(int))
+    cols = min(4, pick.size)
+    rows = int(np.ceil(pick.size / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 3.2 * rows), squeeze=False,
+                             sharex=True, sharey=True)
+    agr, t = cloud.aggregate_bar, cloud.tilts_deg
+    box = region.box_deg
+    for panel, ax in zip(pick, axes.ravel(), strict=False):
+        level = float(levels[panel])
+        near = np.abs(agr - level) <= region.window_bar + 1e-6
+        at = region.at(level)
+        inside = region.contains(t[near, 0], t[near, 1], level)
+        ax.scatter(t[near][inside, 0], t[near][inside, 1], s=4, color="0.45", label="inside")
+        ax.scatter(t[near][~inside, 0], t[near][~inside, 1], s=6, color="C3", label="outside")
+        v = at.vertices_deg()
+        if v.shape[0]:
+            ax.fill(v[:, 0], v[:, 1], facecolor="C0", alpha=0.15, edgecolor="C0", lw=1.5)
+        ax.plot(*at.centre_deg, "+", color="C0")
+        ax.add_patch(plt.Rectangle((box[0, 0], box[1, 0]), box[0, 1] - box[0, 0],
+                                   box[1, 1] - box[1, 0], fill=False, ls=":", color="0.3"))
+        ax.set_title(f"P_agr {level:g} +- {region.window_bar:g} bar", fontsize=9)
+        ax.set_aspect("equal")
+        ax.grid(alpha=0.3)
+    for ax in axes.ravel()[pick.size:]:
+        ax.set_visible(False)
+    for ax in axes[-1]:
+        ax.set_xlabel("alpha_x [deg]")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("alpha_y [deg]")
+    axes[0, 0].legend(loc="lower left", fontsize=7)
+    fig.suptitle(f"validity region per level (hull - {region.margin_deg:g} deg, within the "
+                 f"{box[0, 0]:g}..{box[0, 1]:g} deg grid) over the measured tilts")
+    fig.tight_layout()
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    return out
+
+
 @dataclass(frozen=True)
 class ReportSettings:
     """How a calibration is measured.

@@ -73,37 +73,49 @@ def test_ff_round_trip(model_json, tmp_path, capsys):
     assert main(["ff", str(model_json), "--input", str(refs), "--output", str(out)]) == 0
     assert "wrote 500 rows" in capsys.readouterr().out
     header = out.read_text().splitlines()[0]
-    assert header == "alpha_x_deg,alpha_y_deg,stiffness_bar,p1_bar,p2_bar,p3_bar"
+    assert header == "alpha_x_deg,alpha_y_deg,stiffness_bar,p1_bar,p2_bar,p3_bar,inside_validity"
     got = np.loadtxt(out, delimiter=",", skiprows=1)
     np.testing.assert_allclose(got[:, :3], np.round(table, 6), atol=1e-9)
     model = FeedForwardModel.load(model_json)
-    np.testing.assert_allclose(got[:, 3:], model.pressures_bar(got[:, 0], got[:, 1], got[:, 2]),
-                               rtol=1e-8, atol=1e-8)
-    np.testing.assert_allclose(got[:, 3:], exact_pressures(got[:, 0], got[:, 1], got[:, 2]),
+    np.testing.assert_allclose(got[:, 3:6], model.pressures_bar(got[:, 0], got[:, 1],
+                                                                got[:, 2]), rtol=1e-8, atol=1e-8)
+    np.testing.assert_allclose(got[:, 3:6], exact_pressures(got[:, 0], got[:, 1], got[:, 2]),
                                atol=1e-7)
+    # The cloud covers the +-10 deg box: its region is the box shrunk by the 0.5 deg margin.
+    inside = (np.abs(got[:, :2]) <= 9.5 + 1e-6).all(axis=1)
+    np.testing.assert_array_equal(got[:, 6], inside.astype(float))
+    assert 0 < got[:, 6].sum() < 500
 
 
 @pytest.mark.parametrize(
-    ("rows", "needle"),
-    [("1,2,9\n1,x,9\n", "refs.csv:3 column 'alpha_y_deg': not a number ('x')"),
-     ("1,2,9\n1,2,14\n", "outside the model's validity"),
-     ("1,2,9\n12,2,9\n", "at row(s) 3")],
+    ("rows", "strict", "needle"),
+    [("1,2,9\n1,x,9\n", [], "refs.csv:3 column 'alpha_y_deg': not a number ('x')"),
+     ("1,2,9\n1,2,14\n", ["--strict"], "outside the model's validity"),
+     ("1,2,9\n12,2,9\n9.8,0,5\n", ["--strict"], "2 reference(s) outside the model's "
+                                                  "validity"),
+     ("1,2,9\n12,2,9\n", ["--strict"], "at row(s) 3")],
 )
-def test_ff_bad_rows_exit_2_naming_the_row(model_json, tmp_path, capsys, rows, needle):
+def test_ff_bad_rows_exit_2_naming_the_row(model_json, tmp_path, capsys, rows, strict, needle):
     refs = tmp_path / "refs.csv"
     refs.write_text("alpha_x_deg,alpha_y_deg,stiffness_bar\n" + rows)
-    code = main(["ff", str(model_json), "--input", str(refs), "--output",
-                 str(tmp_path / "o.csv")])
+    out = tmp_path / "o.csv"
+    code = main(["ff", str(model_json), "--input", str(refs), "--output", str(out), *strict])
     err = capsys.readouterr().err.strip()
     assert code == 2 and needle in err and len(err.splitlines()) == 1
+    assert not out.exists()
 
 
-def test_ff_extrapolation_on_request(model_json, tmp_path, capsys):
+def test_ff_evaluates_rows_outside_and_counts_them(model_json, tmp_path, capsys):
     refs = tmp_path / "refs.csv"
-    refs.write_text("alpha_x_deg,alpha_y_deg,stiffness_bar\n1,2,14\n")
-    assert main(["ff", str(model_json), "--input", str(refs), "--output",
-                 str(tmp_path / "o.csv"), "--allow-extrapolation", "--json"]) == 0
-    assert json.loads(capsys.readouterr().out)["outside_validity"] == 1
+    refs.write_text("alpha_x_deg,alpha_y_deg,stiffness_bar\n1,2,14\n1,2,9\n9.8,0,5\n")
+    out = tmp_path / "o.csv"
+    assert main(["ff", str(model_json), "--input", str(refs), "--output", str(out),
+                 "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert (summary["outside_validity"], summary["inside_validity"]) == (2, 1)
+    np.testing.assert_array_equal(np.loadtxt(out, delimiter=",", skiprows=1)[:, 6], [0, 1, 0])
+    assert main(["ff", str(model_json), "--input", str(refs), "--output", str(out)]) == 0
+    assert "1 inside the validity, 2 outside" in capsys.readouterr().out
 
 
 def test_calibrate_malformed_cloud_exits_2(cloud_csv, tmp_path, capsys):
@@ -148,4 +160,8 @@ def test_calibrate_real_file_as_it_is(tmp_path, capsys):
     summary = json.loads(capsys.readouterr().out)
     assert summary["points"] == 4914
     assert summary["levels_dropped_bar"] == [15.0]  # the lab's cloud stops at 14.4 bar
-    assert summary["validity"]["p_agr_range_bar"][1] < 12.0
+    # The validity is the measured region of each level, so the 7.5-10.5 bar the lab's
+    # experiments use lies inside (a box refused them above 9.6 bar).
+    lo, hi = summary["validity"]["p_agr_range_bar"]
+    assert lo <= 7.5 and hi >= 10.5
+    assert summary["validity"]["region_levels"] >= 6

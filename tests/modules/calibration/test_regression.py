@@ -58,16 +58,24 @@ def test_levels_above_the_cloud_are_left_out(exact_cloud, exact_levels):
     assert result.model.validity.p_agr_range_bar[1] == exact_levels[-1]
 
 
-def test_validity_excludes_unsupported_levels(exact_cloud, exact_levels):
-    """Thin the top levels to a patch of tilts: they must fall out of the validity."""
+def test_validity_is_the_measured_region_of_each_level(exact_cloud, exact_levels):
+    """Thin the top levels to a patch of tilts: their region shrinks to the patch."""
     t = exact_cloud.tilts_deg
     agr = exact_cloud.aggregate_bar
     keep = (agr < 8.9) | (np.abs(t).max(axis=1) <= 3)
     result = calibrate(exact_cloud.subset(keep),
                        CalibrationSettings(levels_bar=exact_levels, grid=COARSE))
-    assert result.model.validity.p_agr_range_bar == (3.6, 8.4)
+    v = result.model.validity
+    assert v.p_agr_range_bar == (3.6, 10.2)
+    # Hull of the patch (+-3 deg) shrunk by the 0.5 deg margin; the full box below 8.9 bar.
+    assert v.contains([2.4, 0.0, 2.4], [2.4, -2.4, 0.0], 9.6).all()
+    assert not v.contains([2.7, 0.0, 4.0], [0.0, -2.7, 4.0], 9.6).any()
+    assert v.contains(9.4, -9.4, 7.8) and not v.contains(9.7, 0.0, 7.8)
+    # Between a full level (8.4) and a patch level (9.0) the polygons interpolate.
+    assert v.contains(5.5, 0.0, 8.7) and not v.contains(6.5, 0.0, 8.7)
+    assert not v.contains(0.0, 0.0, 10.5)
     fits = {f.level_bar: f for f in result.levels}
-    assert fits[9.0].supported_fraction < 0.5 <= fits[8.4].supported_fraction
+    assert fits[9.0].region_nodes < fits[8.4].region_nodes
 
 
 @pytest.mark.parametrize(
