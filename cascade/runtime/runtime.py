@@ -63,6 +63,11 @@ from pneutrunk.cascade.runtime.load_compensation import (
     integral_gain_scale,
     stability_stiffness_bar,
 )
+from pneutrunk.cascade.runtime.adapters import (
+    HardwareAdapters,
+    build_hardware_adapters,
+    uses_twin,
+)
 from pneutrunk.cascade.runtime.run_log import RunLogWriter
 from pneutrunk.modules.control.ffvi import FFvIConfig, FFvIController
 from pneutrunk.modules.control.gain_schedule import LinearGain
@@ -270,11 +275,12 @@ class Chain:
         rates = config.rates
         self.control_period_s = 1.0 / rates.control_rate_hz
         self.task_every = max(1, int(round(rates.control_rate_hz / rates.task_rate_hz)))
+        #: The PLC links the config names (``None``: the twin, or adapters passed in).
+        self.hardware: HardwareAdapters | None = None
+        if adapters is None and not uses_twin(config):
+            self.hardware = build_hardware_adapters(config, self.built.profiles)
+            adapters = self.hardware.adapters
         if adapters is None:
-            unknown = {m.adapter for m in config.modules} - {"sim"}
-            if unknown:
-                raise ChainRuntimeError(f"unknown adapter(s) {sorted(unknown)}; available: "
-                                        "sim (or pass adapters=)")
             self.sim: SimulatedChain | None = SimulatedChain(
                 self.built.model, physics_dt_s=1.0 / rates.physics_rate_hz, seed=seed,
                 control_period_s=self.control_period_s)
@@ -343,6 +349,8 @@ class Chain:
                 for m in self.modules:
                     m.deactivate()
         finally:
+            if self.hardware is not None:
+                self.hardware.close()
             if self.log is not None:
                 self.log.close(reason)
             if self.viewer is not None:
