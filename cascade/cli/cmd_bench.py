@@ -1,4 +1,4 @@
-"""``cascade bench [--json]``: resolver speed and accuracy against pin-pink."""
+"""``cascade bench [--json]``: resolver speed and accuracy against mink and pin-pink."""
 
 from __future__ import annotations
 
@@ -10,10 +10,12 @@ from pneutrunk.cascade.cli import Subcommands
 def register(subparsers: Subcommands) -> None:
     """Add ``bench``."""
     parser = subparsers.add_parser(
-        "bench", help="benchmark the resolver against pin-pink on the same goals",
-        description="Solve the same random reachable tip poses from zero tilt with the OSQP "
-                    "resolver and with pin-pink (tilt limits only), in the same run; report "
-                    "median and p95 time per goal and the worst residual. Needs pin-pink.")
+        "bench", help="benchmark the resolver against mink and pin-pink on the same goals",
+        description="Solve the same random reachable poses of the last moving body from zero "
+                    "tilt with the OSQP resolver (every constraint, and once without the "
+                    "bellows band), mink (MuJoCo + daqp, the chain's own URDF) and pin-pink "
+                    "(tilt limits only), in the same run; report median and p95 time per "
+                    "goal and the worst residual. Needs pin-pink, mink, mujoco and daqp.")
     parser.add_argument("--sizes", type=int, nargs="+", default=[3, 10, 20], metavar="N",
                         help="chain sizes (module counts)")
     parser.add_argument("--goals", type=int, default=40, help="goals per size")
@@ -48,9 +50,11 @@ def run_bench(args: argparse.Namespace) -> int:
         return 0
     print(format_table(
         ("modules", "ours median [ms]", "ours p95 [ms]", "ours max err [mm]", "converged",
-         "pink median [ms]", "pink p95 [ms]", "pink max err [mm]", "pink converged",
-         "speed-up"),
+         "no band median [ms]", "mink median [ms]", "mink max err [mm]", "mink converged",
+         "pink median [ms]", "pink converged", "mink / ours", "pink / ours"),
         [(r["modules"], r["solve_ms_median"], r["solve_ms_p95"], r["position_err_mm"],
-          r["converged"], r["pink_solve_ms_median"], r["pink_solve_ms_p95"],
-          r["pink_position_err_mm"], r["pink_converged"], r["speedup_median"]) for r in rows]))
+          r["converged"], r["nopress_solve_ms_median"], r["mink_solve_ms_median"],
+          r["mink_position_err_mm"], r["mink_converged"], r["pink_solve_ms_median"],
+          r["pink_converged"], r["mink_speedup_median"], r["speedup_median"])
+         for r in rows]))
     return 0

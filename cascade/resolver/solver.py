@@ -207,6 +207,26 @@ class Resolver:
         """Lowest and highest allowed bellows pressure, each ``(N, 3)`` [bar]."""
         return self._pressure_lower_bar.copy(), self._pressure_upper_bar.copy()
 
+    def set_pressure_band(self, lower_bar: np.ndarray, upper_bar: np.ndarray) -> None:
+        """Replace every bellows pressure band (e.g. unbounded, to time the pressure rows).
+
+        Args:
+            lower_bar: ``(N, 3)`` lowest allowed pressures [bar].
+            upper_bar: ``(N, 3)`` highest allowed pressures [bar].
+
+        Raises:
+            GoalError: If the shapes are wrong or a lower bound is not below its upper one.
+        """
+        n = self.module_count
+        lower = np.array(lower_bar, dtype=float)
+        upper = np.array(upper_bar, dtype=float)
+        if lower.shape != (n, 3) or upper.shape != (n, 3) or not np.all(lower < upper):
+            raise GoalError(f"pressure band needs (N, 3) = ({n}, 3) bounds with lower < upper")
+        self._pressure_lower_bar, self._pressure_upper_bar = lower, upper
+        self._band = band_records(self._tilt_lower_rad, self._tilt_upper_rad,
+                                  self._stiffness_upper_bar, lower, upper)
+        self._limits = self._limits._replace(band=self._band)
+
     def minimum_stiffness_bar(self, tilts_rad: np.ndarray) -> np.ndarray:
         """Load-dependent minimum ``P_agr`` ``(N,)`` at the given tilts [bar].
 

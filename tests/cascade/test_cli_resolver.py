@@ -118,13 +118,40 @@ def test_missing_config_file_exits_2(capsys, tmp_path):
     assert code == 2 and "nope.yaml" in err and "cannot read" in err
 
 
-def test_bench_json_compares_with_pink(capsys):
+def test_bench_json_compares_with_mink_and_pink(capsys):
     code, out, _ = run(capsys, "bench", "--sizes", "2", "--goals", "3", "--json")
     assert code == 0
     (row,) = json.loads(out)["resolver"]
-    assert row["modules"] == 2 and row["goals"] == 3
+    assert row["modules"] == 2 and row["goals"] == 3 and row["frame"] == "m2_upper"
     for key in ("solve_ms_median", "solve_ms_p95", "position_err_mm", "pink_solve_ms_median",
-                "pink_position_err_mm"):
+                "pink_position_err_mm", "mink_solve_ms_median", "mink_position_err_mm",
+                "nopress_solve_ms_median"):
         assert math.isfinite(row[key]) and row[key] >= 0.0
     assert row["solve_ms_p95"] >= row["solve_ms_median"] > 0.0
-    assert row["converged"] == 1.0 and row["position_err_mm"] <= 0.01
+    # Every solver meets the same tolerances on the same goals (0.01 mm, 0.005 deg).
+    for prefix in ("", "nopress_", "mink_", "pink_"):
+        assert row[f"{prefix}converged"] == 1.0
+        assert row[f"{prefix}position_err_mm"] <= 0.01
+        assert row[f"{prefix}orientation_err_deg"] <= 0.005
+
+
+def test_the_mink_peer_sees_the_same_chain(default_chain):
+    """MuJoCo's import of our URDF puts body m3_upper where Pinocchio puts frame m3_upper."""
+    from pneutrunk.cascade.bench import MinkIK
+
+    ik = MinkIK(default_chain, "m3_upper", 1.0, 0.2, 1e-5, 1e-4)
+    tilts = np.radians([[4.0, -3.0], [-6.0, 2.0], [1.0, 7.0]])
+    q = np.empty(ik.model.nq)
+    for j in range(ik.model.njnt):
+        k, axis = int(ik.model.joint(j).name[1]) - 1, ik.model.joint(j).name[-1]
+        q[ik.model.jnt_qposadr[j]] = tilts[k, 0 if axis == "x" else 1]
+    ik.configuration.update(q)
+    theirs = ik.configuration.get_transform_frame_to_world("m3_upper", "body")
+    model = default_chain.model.model
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, default_chain.model.tilts_to_q(tilts))
+    ours = data.oMf[default_chain.frame_id("m3_upper")]
+    assert theirs.translation() == pytest.approx(ours.translation, abs=1e-12)
+    assert theirs.rotation().as_matrix() == pytest.approx(ours.rotation, abs=1e-12)
+    expected = [default_chain.tilt_limits_rad[k, 1 - i] for k in range(3) for i in range(2)]
+    np.testing.assert_allclose(ik.model.jnt_range, expected, atol=1e-12)
