@@ -57,6 +57,14 @@ from pneutrunk.cascade.config import ChainConfig
 from pneutrunk.cascade.errors import CascadeError
 from pneutrunk.cascade.goals import AxisGoal, Goal, PoseGoal, PositionGoal
 from pneutrunk.cascade.model import build_chain
+from pneutrunk.cascade.runtime.fault_policy import (
+    ChainFault,
+    ChainFaultError,
+    OverrunMonitor,
+    apply_fault_policy,
+    latch_overrun,
+    policy_states,
+)
 from pneutrunk.cascade.runtime.load_compensation import (
     CompensatedFeedForward,
     LoadCompensation,
@@ -292,7 +300,16 @@ class Chain:
             realtime = True  # hardware runs on the wall clock
         safety = safety if safety is not None else [SafetyConfig.for_profile(p)
                                                     for p in self.built.profiles]
+        # The chain's fault policy decides a faulted module's own safe state; the slew step
+        # is over at most this loop's period.
+        own_state = policy_states(config.fault_policy).faulted
+        safety = [dataclasses.replace(s, fault_state=own_state,
+                                      control_period_s=self.control_period_s) for s in safety]
         self.modules = [SafetyLayer(a, s) for a, s in zip(adapters, safety, strict=True)]
+        #: The fault that stopped the chain (``None`` while it runs); see :meth:`reset_faults`.
+        self.fault: ChainFault | None = None
+        self._fault_logged = False
+        self._overruns = OverrunMonitor(config.overrun_fault_cycles, self.control_period_s)
         self.viewer = viewer
         self.realtime = realtime
         viewer_rate_hz = float(getattr(viewer, "frame_rate_hz", options.viewer_rate_hz))
@@ -332,9 +349,14 @@ class Chain:
         self.resolver.solve(PoseGoal.from_se3(self.tip_pose(self.reference_tilts_rad)),
                             initial_tilts_rad=self.reference_tilts_rad,
                             initial_stiffness_bar=self.stiffness_target_bar)
-        for m in self.modules:
-            m.configure()
-            m.activate()
+        try:
+            for m in self.modules:
+                m.configure()
+                m.activate()
+        except BaseException as exc:
+            self._started = True   # close() deactivates the modules already active
+            self.close(f"error: {type(exc).__name__}: {exc}")
+            raise
         self._started = True
         self._update_load_compensation()
         self._wall_start = time.perf_counter()
@@ -365,6 +387,8 @@ class Chain:
             self.close("interrupted")
         elif exc_type is SystemExit:
             self.close("terminated")
+        elif isinstance(exc, ChainFaultError):
+            self.close(f"fault: {exc}")
         elif exc_type is not None:
             self.close(f"error: {exc_type.__name__}: {exc}")
         else:
@@ -478,9 +502,14 @@ class Chain:
         damping = (self.load_compensation.damping_offsets_bar(self._rate_rad_s)
                    if self.load_compensation is not None else np.zeros((self.module_count, 3)))
         measured_deg = np.degrees(self.measured_tilts_rad)   # every module in one call
+        self._apply_fault_policy()
         for k, (m, ctrl) in enumerate(zip(self.modules, self.controllers, strict=True)):
+            if self.fault is not None:   # every module holds or vents: no controller runs
+                self.command_bar[k] = m.applied_bar
+                continue
             out = ctrl.update(ref_deg[k], measured_deg[k], dt)
             self.command_bar[k] = m.write(out.pressures_bar + damping[k])
+        self._apply_fault_policy()   # a write may trip a watchdog too
         elapsed = time.perf_counter() - t0
         self._cycle_times_s.append(elapsed)
         self._cycle += 1
@@ -489,17 +518,36 @@ class Chain:
     def step(self, cycles: int = 1) -> None:
         """Run ``cycles`` control cycles, each followed by one control period of physics.
 
+        A fault of any module (or ``overrun_fault_cycles`` consecutive overruns with
+        hardware adapters) puts every module into the fault policy's safe state in the
+        same cycle; that cycle is logged, then the run stops.
+
         Raises:
             ChainRuntimeError: If the chain was not started or is closed.
+            ChainFaultError: On a fault, and on every call until :meth:`reset_faults`.
         """
         if not self._started or self._closed:
             raise ChainRuntimeError("start() the chain before stepping it (and not after close)")
+        if self.fault is not None:
+            raise ChainFaultError(self.fault)
         for _ in range(cycles):
-            self.cycle()
+            elapsed_s = self.cycle()
+            if self.sim is None and self.fault is None:
+                # The twin waits for the loop; hardware does not.
+                overrun = self._overruns.observe(elapsed_s)
+                if overrun is not None:
+                    self._enter_fault(latch_overrun(self.modules, self.config.fault_policy,
+                                                    self.time_s, overrun))
+                    self.command_bar[:] = [m.applied_bar for m in self.modules]
             if self.log is not None:
                 self.log.sample(self.time_s, self.reference_tilts_rad, self.measured_tilts_rad,
                                 self.command_bar, self.readback_bar,
                                 [c.stiffness_bar for c in self.controllers])
+                if self.fault is not None and not self._fault_logged:
+                    for f in self.fault.origin:
+                        self.log.fault(self.fault.time_s, f.module, f.code, f.message,
+                                       self.fault.policy)
+                    self._fault_logged = True
             if self.sim is not None:
                 self.sim.advance(self.control_period_s)
                 p = self.sim.dynamics.pressure_bar
@@ -508,12 +556,44 @@ class Chain:
             self.time_s += self.control_period_s
             self._pressure_seen = [min(self._pressure_seen[0], float(p.min())),
                                    max(self._pressure_seen[1], float(p.max()))]
+            if self.fault is not None:
+                raise ChainFaultError(self.fault)
             if self.viewer is not None and self._cycle % self.viewer_every == 0:
                 self.viewer.update(self.true_tilts_rad(), p)
             if self.realtime and self._wall_start is not None:
                 lag = self.time_s - (time.perf_counter() - self._wall_start)
                 if lag > 0:
                     time.sleep(lag)
+
+    def reset_faults(self) -> None:
+        """Clear every module's fault and the chain's; the run may go on.
+
+        Every controller starts again from zero integrals, and each module's next command
+        ramps from its measured pressures (never a jump).
+
+        Raises:
+            CommunicationError: If a module does not answer (its fault stays latched).
+            FaultResetError: If a module still reads non-finite values (likewise).
+        """
+        for m in self.modules:
+            m.reset_fault()
+        for ctrl in self.controllers:
+            ctrl.reset()
+        self.fault = None
+        self._fault_logged = False
+        self._overruns.reset()
+
+    def _apply_fault_policy(self) -> None:
+        """If a module faulted, every module takes the fault policy's safe state now."""
+        if self.fault is None:
+            fault = apply_fault_policy(self.modules, self.config.fault_policy, self.time_s)
+            if fault is not None:
+                self._enter_fault(fault)
+
+    def _enter_fault(self, fault: ChainFault) -> None:
+        self.fault = fault
+        for ctrl in self.controllers:   # no integration while held or vented
+            ctrl.reset()
 
     def run(self, duration_s: float) -> None:
         """Run for ``duration_s`` of chain time [s]."""
