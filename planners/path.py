@@ -34,14 +34,10 @@ import numpy as np
 import pinocchio as pin
 
 from pneutrunk.cascade.goals import AxisGoal, Goal, PoseGoal
-from pneutrunk.planners.errors import PlannerError
+from pneutrunk.planners.errors import PathError
 
 #: Axes closer than this [rad-ish, the cross product's norm] count as parallel: no slerp.
 _PARALLEL_AXES = 1e-12
-
-
-class PathError(PlannerError):
-    """A path cannot be built (non-positive or non-finite duration)."""
 
 
 def minimum_jerk(tau: float) -> float:

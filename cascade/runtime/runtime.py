@@ -92,6 +92,10 @@ SETTLE_TILT_DEG = 0.05
 #: The planner :meth:`Chain.move_to` uses unless told otherwise, as an entry-point value
 #: ``module:attribute`` (loaded by name: ``cascade`` must not import ``planners``).
 DEFAULT_PATH_PLANNER = "pneutrunk.planners.path:MinimumJerkPath"
+#: Peak of ``d2s/dtau2`` of the minimum-jerk profile (``pneutrunk.planners.path``), 10/sqrt(3).
+MINIMUM_JERK_PEAK_ACCELERATION = 10.0 / math.sqrt(3.0)
+#: A followed reference must start this close to the chain's reference tip position [mm].
+FOLLOW_START_TOLERANCE_MM = 1.0
 
 
 class ChainRuntimeError(CascadeError):
@@ -142,6 +146,13 @@ class RuntimeOptions:
         path_planner: Builds the task reference of each goal: a :class:`PathPlanner`, or its
             entry-point value ``module:attribute`` (default :data:`DEFAULT_PATH_PLANNER`).
         tilt_speed_deg_s: Largest module tilt rate the task-space path asks for [deg/s].
+        tilt_acceleration_deg_s2: Largest tilt acceleration of a commanded move [deg/s^2]:
+            sets the shortest minimum-jerk move to a goal (peak acceleration
+            ``10 / sqrt(3) * change / duration^2``). The default is the bellows' own limit: a
+            full 20 deg swing in the 0.4 s rise time of a 0 -> 5 bar step (DESIGN 3.2).
+        reference_lead_s: Resolve a timed reference this much ahead of the chain time [s],
+            on top of the one task period every tick looks ahead (the targets of a tick hold
+            until the next one). 0: none.
         stiffness_ramp_s: Duration of a stiffness change requested by a goal [s].
         load_compensation: Add the load feed-forward and the sway damping of
             :mod:`pneutrunk.cascade.runtime.load_compensation`.
@@ -152,6 +163,8 @@ class RuntimeOptions:
 
     path_planner: PathPlanner | str = field(default=DEFAULT_PATH_PLANNER)
     tilt_speed_deg_s: float = 15.0
+    tilt_acceleration_deg_s2: float = 720.0
+    reference_lead_s: float = 0.0
     stiffness_ramp_s: float = 1.5
     load_compensation: bool = True
     sway_damping_ratio: float = 1.5
@@ -218,6 +231,40 @@ class GoalOutcome:
     measured_pressures_bar: tuple[tuple[float, float, float], ...]
     settled: bool
     duration_s: float
+    pressure_range_bar: tuple[float, float]
+    faults: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class FollowOutcome:
+    """How the chain followed a timed reference (:meth:`Chain.follow`).
+
+    Attributes:
+        status: ``followed``, or ``missed`` when the closed loop ended outside the
+            tolerance (2 mm, 1 deg) of the reference's last goal or did not settle.
+        duration_s: Duration of the reference [s].
+        tracking_rms_mm: RMS over every control cycle of the reference's duration of the
+            distance between the tip (from the twin's true tilts, or the measured ones on
+            hardware) and the reference's position at that time [mm].
+        tracking_max_mm: Largest of those distances [mm].
+        orientation_max_deg: Largest orientation (pointing) error to the reference [deg]
+            (``None``: position goals).
+        final_position_err_mm: Tip error to the last goal after settling [mm].
+        settled: Whether the chain settled after the reference ended.
+        peak_tip_speed_mm_s: Highest tip speed of the chain over the reference [mm/s]
+            (finite differences over ``RATE_FILTER_S``).
+        pressure_range_bar: ``(min, max)`` of every bellows pressure [bar].
+        faults: Faults latched by the safety layers meanwhile.
+    """
+
+    status: str
+    duration_s: float
+    tracking_rms_mm: float
+    tracking_max_mm: float
+    orientation_max_deg: float | None
+    final_position_err_mm: float
+    settled: bool
+    peak_tip_speed_mm_s: float
     pressure_range_bar: tuple[float, float]
     faults: tuple[str, ...]
 
@@ -316,6 +363,11 @@ class Chain:
         self.viewer_every = max(1, int(round(rates.control_rate_hz / viewer_rate_hz)))
         self.stiffness_ramp_s = float(options.stiffness_ramp_s)
         self.tilt_speed_deg_s = float(options.tilt_speed_deg_s)
+        self.tilt_acceleration_deg_s2 = float(options.tilt_acceleration_deg_s2)
+        #: How far ahead of the chain time a task tick evaluates the reference [s]: the
+        #: targets of a tick hold until the next, so they are the reference's at that tick.
+        self.reference_ahead_s = (self.task_every * self.control_period_s
+                                  + float(options.reference_lead_s))
         self.log = (RunLogWriter(log_path, n, {
             "config": config.name, "task_rate_hz": rates.task_rate_hz,
             "control_rate_hz": rates.control_rate_hz, "physics_rate_hz": rates.physics_rate_hz})
@@ -414,9 +466,12 @@ class Chain:
         """Start moving to ``goal`` along the path planner's task reference.
 
         The goal is resolved once from the current references to get its status and the
-        path duration (largest tilt change over ``tilt_speed_deg_s``, at least 0.5 s);
-        the reference (by default the minimum-jerk SE3 path from the current reference
-        pose) is resolved at the task rate while the loop runs.
+        path duration: the shortest minimum-jerk move of the largest tilt change within
+        ``tilt_speed_deg_s`` and ``tilt_acceleration_deg_s2``, and at least one task period.
+        The reference (by default the minimum-jerk SE3 path from the current reference
+        pose) is resolved at the task rate while the loop runs. So streaming works: goals
+        sent at the task rate whose tilt change the limits allow within one task period are
+        each reached at the next tick (a planned path is followed with :meth:`follow`).
 
         Args:
             goal: Position, pose or axis goal of the tool frame.
@@ -431,7 +486,10 @@ class Chain:
         tilts, _ = _targets(result)
         if motion_time_s is None:
             largest = float(np.degrees(np.max(np.abs(tilts - self.reference_tilts_rad))))
-            motion_time_s = max(0.5, largest / self.tilt_speed_deg_s)
+            motion_time_s = max(self.task_every * self.control_period_s,
+                                largest / self.tilt_speed_deg_s,
+                                math.sqrt(MINIMUM_JERK_PEAK_ACCELERATION * largest
+                                          / self.tilt_acceleration_deg_s2))
         start = self.built.model.tip_pose(self.reference_tilts_rad)
         self._motion = (self.path_planner(start, goal, float(motion_time_s)), self.time_s)
         self.last_result = result
@@ -450,7 +508,7 @@ class Chain:
         if self._motion is None:
             return
         reference, t0 = self._motion
-        elapsed_s = self.time_s - t0
+        elapsed_s = self.time_s - t0 + self.reference_ahead_s
         # Chain time is a float sum of periods: the end may be met only to rounding.
         done = elapsed_s >= reference.duration_s - 1e-9
         result = self.resolver.solve(reference(elapsed_s),
@@ -661,6 +719,73 @@ class Chain:
         self.start()
         return self.settle(timeout_s)
 
+    def follow(self, reference: TaskReference, label: str | None = None,
+               settle_timeout_s: float = 8.0) -> FollowOutcome:
+        """Follow a timed reference in closed loop and measure how the tip tracked it.
+
+        The reference (e.g. the ``reference`` of a ``pneutrunk.planners`` plan, planned from
+        :attr:`reference_tilts_rad`) is resolved at every task tick warm-started from the
+        previous targets; after its duration the chain settles on its last goal.
+
+        Args:
+            reference: The timed reference (``reference(t_s) -> Goal``, ``duration_s``).
+            label: Name in the run log.
+            settle_timeout_s: Settling time allowed after the reference ends [s].
+
+        Raises:
+            ChainRuntimeError: If the reference does not start within
+                :data:`FOLLOW_START_TOLERANCE_MM` of the chain's reference tip position.
+        """
+        self.start()
+        offset_mm = reference(0.0).position_error_m(self.tip_pose(self.reference_tilts_rad)) * 1e3
+        if offset_mm > FOLLOW_START_TOLERANCE_MM:
+            raise ChainRuntimeError(
+                f"the reference starts {offset_mm:.2f} mm from the chain's reference tip "
+                f"position (at most {FOLLOW_START_TOLERANCE_MM} mm): plan it from "
+                "chain.reference_tilts_rad")
+        faults_before = [m.counters.faults for m in self.modules]
+        self._pressure_seen = [np.inf, -np.inf]
+        t0 = self.time_s
+        if self.log is not None:
+            self.log.event("path_start", t0, label=label, duration_s=reference.duration_s)
+        self._motion = (reference, t0)
+        errors_m, angles_rad, tips = [], [], []
+        while self.time_s - t0 < reference.duration_s - 1e-9:
+            self.step()
+            pose = self.tip_pose()
+            goal = reference(self.time_s - t0)
+            errors_m.append(goal.position_error_m(pose))
+            angles_rad.append(goal.orientation_error_rad(pose))
+            tips.append(pose.translation)
+        settled = self.settle(settle_timeout_s)
+        last = reference(reference.duration_s)
+        pose = self.tip_pose()
+        final_mm = last.position_error_m(pose) * 1e3
+        final_deg = last.orientation_error_rad(pose)
+        errors = np.asarray(errors_m) * 1e3
+        lag = max(1, int(round(RATE_FILTER_S / self.control_period_s)))
+        tips_m = np.asarray(tips).reshape(-1, 3)
+        speeds = (np.linalg.norm(tips_m[lag:] - tips_m[:-lag], axis=1)
+                  / (lag * self.control_period_s) if len(tips_m) > lag else np.zeros(1))
+        angles = [a for a in angles_rad if a is not None]
+        faults = tuple(f"{m.name}: {m.fault.code.value}: {m.fault.message}"
+                       for m, before in zip(self.modules, faults_before, strict=True)
+                       if m.counters.faults > before and m.fault is not None)
+        met = settled and final_mm <= POSITION_TOLERANCE_MM and (
+            final_deg is None or math.degrees(final_deg) <= ORIENTATION_TOLERANCE_DEG)
+        outcome = FollowOutcome(
+            "followed" if met and not faults else "missed", float(reference.duration_s),
+            float(np.sqrt(np.mean(errors ** 2))) if errors.size else 0.0,
+            float(errors.max(initial=0.0)),
+            math.degrees(max(angles)) if angles else None, float(final_mm), settled,
+            float(speeds.max(initial=0.0)) * 1e3,
+            (float(self._pressure_seen[0]), float(self._pressure_seen[1])), faults)
+        if self.log is not None:
+            self.log.event("path_end", self.time_s, label=label, status=outcome.status,
+                           tracking_rms_mm=outcome.tracking_rms_mm,
+                           tracking_max_mm=outcome.tracking_max_mm, settled=settled)
+        return outcome
+
     def move_to(self, goal: Goal, timeout_s: float = 15.0,
                 label: str | None = None) -> GoalOutcome:
         """Command ``goal``, run until settled, and measure the result on the chain."""
@@ -779,5 +904,6 @@ def _goal_dict(goal: Goal) -> dict:
     return out
 
 
-__all__ = ["DEFAULT_PATH_PLANNER", "Chain", "ChainRuntimeError", "GoalOutcome", "PathPlanner",
-           "PositionGoal", "RuntimeOptions", "TaskReference", "TimingStats", "load_path_planner"]
+__all__ = ["DEFAULT_PATH_PLANNER", "FOLLOW_START_TOLERANCE_MM", "Chain", "ChainRuntimeError",
+           "FollowOutcome", "GoalOutcome", "PathPlanner", "PositionGoal",
+           "RuntimeOptions", "TaskReference", "TimingStats", "load_path_planner"]
