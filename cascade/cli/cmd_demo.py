@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from pathlib import Path
 
@@ -27,6 +28,9 @@ def register(subparsers: Subcommands) -> None:
                         help="write the run log (JSON lines, flushed as written)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--adapter", choices=("sim", "opcua", "udp"), default="sim",
+                        help="drive the twin in this process (sim), or through a simulated "
+                             "PLC in a child process over OPC UA or the UDP link")
     parser.set_defaults(func=run_demo_command)
 
 
@@ -84,8 +88,19 @@ def run_demo_command(args: argparse.Namespace) -> int:
     if not args.no_viz or args.record is not None:
         viewer = open_viewer(build_chain(config).model, not args.no_viz, args.record,
                              args.json)
-    chain = Chain(config, seed=args.seed, log_path=args.log, viewer=viewer,
-                  realtime=not args.no_viz)
+    plc = contextlib.ExitStack()   # the simulated PLC's child process, stopped in finally
+    if args.adapter != "sim":
+        from pneutrunk.cascade.cli.plc_child import simulated_plc
+
+        config = plc.enter_context(simulated_plc(str(args.config or "default"), config,
+                                                 args.adapter))
+    try:
+        chain = Chain(config, seed=args.seed, log_path=args.log, viewer=viewer,
+                      realtime=not args.no_viz)
+    except BaseException:
+        plc.close()
+        warmup.stop()
+        raise
     for warning in chain.warnings:
         print(f"cascade demo: warning: {warning}", file=sys.stderr)
     bar = None
@@ -109,6 +124,7 @@ def run_demo_command(args: argparse.Namespace) -> int:
     except ChainFaultError as fault:
         return report_fault("demo", fault, args.json)
     finally:
+        plc.close()
         warmup.stop()
         if bar is not None:
             bar.close()
