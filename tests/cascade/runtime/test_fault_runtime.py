@@ -194,15 +194,17 @@ def test_controllers_are_reset_on_a_fault_and_do_not_integrate() -> None:
             np.testing.assert_array_equal(ctrl.integral_m_s, 0.0)
 
 
-def test_reset_after_a_long_vent_ramps_from_the_measured_state(tmp_path) -> None:
+@pytest.mark.parametrize("n", [3, 7])
+def test_reset_after_a_long_vent_ramps_from_the_measured_state(n: int, tmp_path) -> None:
     """The audit: after 3 s vented, the reset sent 0 -> (4.19, 1.70, 3.11) bar at once."""
     log = tmp_path / "run.jsonl"
-    chain = injected_chain(3, "vent_all", log_path=log)
+    chain = injected_chain(n, "vent_all", log_path=log)
     injector = chain.modules[1].adapter
     injector.nan_pressure_bellows = 1
     injector.after_s = FAULT_AT_S
     with chain:
-        chain.reference_tilts_rad[:] = np.radians([[4.0, -3.0], [-2.0, 3.5], [3.0, 2.0]])
+        pattern = [[4.0, -3.0], [-2.0, 3.5], [3.0, 2.0]]
+        chain.reference_tilts_rad[:] = np.radians([pattern[k % 3] for k in range(n)]) * 3 / n
         run_into_fault(chain)
         chain.sim.advance(3.0)            # 3 s vented
         chain.time_s += 3.0
@@ -359,3 +361,30 @@ def test_cascade_run_ends_on_a_fault_with_its_exit_code(monkeypatch, tmp_path, c
     run = read_run_log(log)
     assert run.end["reason"].startswith("fault: ") and len(run.faults) == 1
     assert run.time_s[-1] == pytest.approx(1.0)
+
+
+def test_cascade_demo_json_reports_the_fault(monkeypatch, capsys) -> None:
+    import json
+
+    from pneutrunk.cascade.cli import main
+
+    original = SimulatedChain.read_module
+
+    def nan_readback(self, k: int) -> ModuleReading:
+        reading = original(self, k)
+        if k == 0 and self.time_s >= 0.5 - 1e-9:
+            return ModuleReading(reading.time_s, reading.tilts_rad,
+                                 np.array([1.0, np.nan, 1.0]))
+        return reading
+
+    monkeypatch.setattr(SimulatedChain, "read_module", nan_readback)
+    code = main(["demo", "--no-viz", "--json"])
+    out, err = capsys.readouterr()
+    assert code == 3
+    report = json.loads(out)
+    assert report["status"] == "fault" and report["fault_policy"] == "hold_all"
+    assert report["faults"] == [{"module": "m1", "code": "non_finite_reading",
+                                 "message": report["faults"][0]["message"]}]
+    assert "pressure readback" in report["faults"][0]["message"]
+    assert err.strip().splitlines()[-1] == f"cascade demo: {report['reason']}"
+
