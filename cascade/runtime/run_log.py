@@ -2,11 +2,13 @@
 
 Each line is one JSON object with a ``type``: ``header`` (first line: format, version,
 module count, rates), ``sample`` (time, and per module the tilt reference and measurement
-[deg], the commanded and read-back pressures [bar] and the stiffness target [bar]),
+[deg], the commanded and read-back pressures [bar] and the stiffness target [bar]; from the
+run loop also ``wall_s``, the wall-clock time since the loop started [s]),
 ``goal`` (an event: a goal started or ended, with its result), ``fault`` (a module's fault
 that ended the run: module, code, message and the chain's fault policy; written after the
 sample of the cycle that saw it) and ``end`` (last line of a run that closed, with the
-reason: ``completed``, ``interrupted``, ``fault: ...`` or ``error: ...``). Every record is
+reason: ``completed``, ``interrupted``, ``fault: ...`` or ``error: ...``, and the loop's
+``timing``). Every record is
 flushed to the operating system when written, so a run that is interrupted keeps everything
 it recorded; :func:`read_run_log` skips a last line cut in the middle of writing and reports
 whether the ``end`` record is there.
@@ -66,7 +68,8 @@ class RunLogWriter:
 
     def sample(self, time_s: float, reference_tilts_rad: np.ndarray,
                measured_tilts_rad: np.ndarray, command_bar: np.ndarray,
-               readback_bar: np.ndarray, stiffness_bar: np.ndarray) -> None:
+               readback_bar: np.ndarray, stiffness_bar: np.ndarray,
+               wall_s: float | None = None) -> None:
         """Append one sample of every module.
 
         Args:
@@ -76,6 +79,7 @@ class RunLogWriter:
             command_bar: ``(N, 3)`` applied setpoints [bar].
             readback_bar: ``(N, 3)`` pressure readbacks [bar].
             stiffness_bar: ``(N,)`` aggregate-pressure targets [bar].
+            wall_s: Wall-clock time since the loop started [s] (written as ``wall_s``).
         """
         self._write({
             "type": "sample", "t_s": round(float(time_s), 6),
@@ -84,6 +88,7 @@ class RunLogWriter:
             "cmd_bar": _round(command_bar, 4),
             "p_bar": _round(readback_bar, 4),
             "stiffness_bar": _round(stiffness_bar, 4),
+            **({} if wall_s is None else {"wall_s": round(float(wall_s), 6)}),
         })
 
     def event(self, kind: str, time_s: float, **fields: object) -> None:
@@ -105,11 +110,19 @@ class RunLogWriter:
         """
         self.event("fault", time_s, module=module, code=code, message=message, policy=policy)
 
-    def close(self, reason: str = "completed") -> None:
-        """Write the ``end`` record and close the file (idempotent)."""
+    def close(self, reason: str = "completed", timing: dict | None = None) -> None:
+        """Write the ``end`` record and close the file (idempotent).
+
+        Args:
+            reason: Why the run ended.
+            timing: The loop's timing statistics, written into the ``end`` record.
+        """
         if self._file is None:
             return
-        self._write({"type": "end", "reason": reason, "records": self.records + 1})
+        record = {"type": "end", "reason": reason, "records": self.records + 1}
+        if timing is not None:
+            record["timing"] = timing
+        self._write(record)
         self._file.close()
         self._file = None
 
@@ -140,6 +153,8 @@ class RunLog:
         events: Every non-sample record after the header, in order.
         end: The ``end`` record, or ``None`` if the run did not close (interrupted hard).
         truncated_tail: True if a last, partially written line was skipped.
+        wall_s: Wall-clock time of each sample since the loop started ``(S,)`` [s]
+            (``None`` when the samples do not carry it).
     """
 
     header: dict
@@ -152,6 +167,14 @@ class RunLog:
     events: tuple[dict, ...]
     end: dict | None
     truncated_tail: bool
+    wall_s: np.ndarray | None = None
+
+    @property
+    def timing(self) -> dict | None:
+        """The loop's timing statistics from the ``end`` record: cycle times, overruns,
+        task ticks that found the resolver still busy (``resolver_late``) and solves cut
+        short by the budget (``resolver_timed_out``); ``None`` if not written."""
+        return None if self.end is None else self.end.get("timing")
 
     @property
     def faults(self) -> tuple[dict, ...]:
@@ -197,4 +220,6 @@ def read_run_log(path: str | Path) -> RunLog:
                   reference_deg=stack("ref_deg", (n, 2)), tilt_deg=stack("tilt_deg", (n, 2)),
                   command_bar=stack("cmd_bar", (n, 3)), pressure_bar=stack("p_bar", (n, 3)),
                   stiffness_bar=stack("stiffness_bar", (n,)), events=events, end=end,
-                  truncated_tail=truncated)
+                  truncated_tail=truncated,
+                  wall_s=np.array([r["wall_s"] for r in samples], dtype=float)
+                  if samples and all("wall_s" in r for r in samples) else None)

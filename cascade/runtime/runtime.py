@@ -57,6 +57,12 @@ from pneutrunk.cascade.config import ChainConfig
 from pneutrunk.cascade.errors import CascadeError
 from pneutrunk.cascade.goals import AxisGoal, Goal, PoseGoal, PositionGoal
 from pneutrunk.cascade.model import build_chain
+from pneutrunk.cascade.runtime.load_compensation import (
+    CompensatedFeedForward,
+    LoadCompensation,
+    integral_gain_scale,
+    stability_stiffness_bar,
+)
 from pneutrunk.cascade.runtime.fault_policy import (
     ChainFault,
     ChainFaultError,
@@ -65,18 +71,13 @@ from pneutrunk.cascade.runtime.fault_policy import (
     latch_overrun,
     policy_states,
 )
-from pneutrunk.cascade.runtime.load_compensation import (
-    CompensatedFeedForward,
-    LoadCompensation,
-    integral_gain_scale,
-    stability_stiffness_bar,
-)
 from pneutrunk.cascade.runtime.adapters import (
     HardwareAdapters,
     build_hardware_adapters,
     uses_twin,
 )
 from pneutrunk.cascade.runtime.run_log import RunLogWriter
+from pneutrunk.cascade.runtime.task_resolver import TaskRequest, TaskResolver
 from pneutrunk.modules.control.ffvi import FFvIConfig, FFvIController
 from pneutrunk.modules.control.gain_schedule import LinearGain
 from pneutrunk.modules.hardware.adapter import ModuleAdapter
@@ -159,6 +160,11 @@ class RuntimeOptions:
         sway_damping_ratio: Damping ratio the sway damping aims at per module.
         viewer_rate_hz: Viewer updates per second of chain time [Hz] (the viewer's own
             ``frame_rate_hz`` when it has one, so a recording plays back in real time).
+        resolver_budget_fraction: Time budget of each resolver solve of the task loop, as
+            a fraction of the task period (0.25: 5 ms at 50 Hz). The resolver runs in its
+            own thread (:mod:`pneutrunk.cascade.runtime.task_resolver`); on the wall clock
+            the loop waits for a result at most this long and holds the last targets
+            otherwise.
     """
 
     path_planner: PathPlanner | str = field(default=DEFAULT_PATH_PLANNER)
@@ -169,6 +175,7 @@ class RuntimeOptions:
     load_compensation: bool = True
     sway_damping_ratio: float = 1.5
     viewer_rate_hz: float = 25.0
+    resolver_budget_fraction: float = 0.25
 
 
 @dataclass(frozen=True)
@@ -183,6 +190,9 @@ class TimingStats:
         max_ms: Longest cycle [ms].
         overruns: Cycles whose computation took longer than the period.
         task_cycles: Cycles that included a resolver update.
+        resolver_late: Task ticks at which the previous solve had not finished (the
+            modules ran on held targets).
+        resolver_timed_out: Solves cut short by their time budget.
     """
 
     cycles: int
@@ -192,6 +202,8 @@ class TimingStats:
     max_ms: float
     overruns: int
     task_cycles: int
+    resolver_late: int = 0
+    resolver_timed_out: int = 0
 
 
 @dataclass(frozen=True)
@@ -385,6 +397,9 @@ class Chain:
         self._cycle_times_s: list[float] = []
         self._task_cycles = 0
         self._wall_start: float | None = None
+        self.resolver_budget_s = options.resolver_budget_fraction / rates.task_rate_hz
+        #: The resolver's worker thread (from :meth:`start`).
+        self.task_resolver: TaskResolver | None = None
         self._pressure_seen = [np.inf, -np.inf]
         self._started = False
         self._closed = False
@@ -410,6 +425,9 @@ class Chain:
             self.close(f"error: {type(exc).__name__}: {exc}")
             raise
         self._started = True
+        self.task_resolver = TaskResolver(
+            self.resolver, self.resolver_budget_s,
+            wait_s=self.resolver_budget_s if self.realtime else None)
         self._update_load_compensation()
         self._wall_start = time.perf_counter()
 
@@ -425,8 +443,11 @@ class Chain:
         finally:
             if self.hardware is not None:
                 self.hardware.close()
+            if self.task_resolver is not None:
+                self.task_resolver.close()
             if self.log is not None:
-                self.log.close(reason)
+                self.log.close(reason, timing=dataclasses.asdict(self.timing())
+                               if self._started else None)
             if self.viewer is not None:
                 self.viewer.close()
 
@@ -511,9 +532,14 @@ class Chain:
         elapsed_s = self.time_s - t0 + self.reference_ahead_s
         # Chain time is a float sum of periods: the end may be met only to rounding.
         done = elapsed_s >= reference.duration_s - 1e-9
-        result = self.resolver.solve(reference(elapsed_s),
-                                     initial_tilts_rad=self.reference_tilts_rad,
-                                     initial_stiffness_bar=self.stiffness_target_bar)
+        finished = self.task_resolver.tick(TaskRequest(
+            reference(elapsed_s), self.reference_tilts_rad, self.stiffness_target_bar, done))
+        if finished is None:   # the resolver is still busy: the modules hold their targets
+            self._task_cycles += 1
+            return
+        result = finished.result
+        # A final goal cut short by the budget is solved again from where it got to.
+        done = finished.request.final and _status(result) != "timed_out"
         tilts, stiffness = _targets(result)
         self.reference_tilts_rad = tilts
         for k, ctrl in enumerate(self.controllers):
@@ -600,7 +626,8 @@ class Chain:
             if self.log is not None:
                 self.log.sample(self.time_s, self.reference_tilts_rad, self.measured_tilts_rad,
                                 self.command_bar, self.readback_bar,
-                                [c.stiffness_bar for c in self.controllers])
+                                [c.stiffness_bar for c in self.controllers],
+                                wall_s=time.perf_counter() - self._wall_start)
                 if self.fault is not None and not self._fault_logged:
                     for f in self.fault.origin:
                         self.log.fault(self.fault.time_s, f.module, f.code, f.message,
@@ -795,7 +822,7 @@ class Chain:
         self._pressure_seen = [np.inf, -np.inf]
         result = self.command_pose(goal)
         if self.viewer is not None:
-            self.viewer.set_goal(_goal_pose(goal, self.tip_pose()))
+            self.viewer.set_goal(_goal_pose(goal, self.tip_pose()), label=label)
         if self.log is not None:
             self.log.event("goal_start", self.time_s, label=label, goal=_goal_dict(goal),
                            status=_status(result))
@@ -833,6 +860,8 @@ class Chain:
                            position_err_mm=outcome.position_err_mm,
                            orientation_err_deg=ori_deg, stiffness_bar=list(outcome.stiffness_bar),
                            settled=settled)
+        if self.viewer is not None:  # the marker and label show how the goal ended
+            self.viewer.set_goal(_goal_pose(goal, self.tip_pose()), label=label, status=status)
         return outcome
 
     # -- statistics -----------------------------------------------------------------------------
@@ -840,11 +869,13 @@ class Chain:
         """Statistics of the control cycles' computation time so far."""
         t = np.asarray(self._cycle_times_s) * 1e3
         period_ms = self.control_period_s * 1e3
+        worker = self.task_resolver
+        late, timed_out = (worker.late_ticks, worker.timed_out) if worker is not None else (0, 0)
         if t.size == 0:
-            return TimingStats(0, period_ms, 0.0, 0.0, 0.0, 0, 0)
+            return TimingStats(0, period_ms, 0.0, 0.0, 0.0, 0, 0, late, timed_out)
         return TimingStats(int(t.size), period_ms, float(np.median(t)),
                            float(np.percentile(t, 99)), float(t.max()),
-                           int(np.sum(t > period_ms)), self._task_cycles)
+                           int(np.sum(t > period_ms)), self._task_cycles, late, timed_out)
 
 
 @dataclass(frozen=True)

@@ -2,8 +2,9 @@
 
 :class:`TaskResolver` runs :meth:`Resolver.solve` in a worker thread. At a task tick the
 loop calls :meth:`TaskResolver.tick`: it hands the worker the new request if the worker is
-idle, then waits for the result at most ``wait_s`` (the solve's own budget, so a solve that
-keeps to it is applied in the tick it was asked in). A solve that takes longer does not
+idle and waits for the result at most ``wait_s`` (the solve's own budget, so a solve that
+keeps to it is applied in the tick it was asked in); if the worker is still busy it does
+not wait at all. A solve that takes longer does not
 hold up the loop: the tick returns nothing, the module controllers keep running on the last
 targets, and the result is picked up at a later tick; every tick at which the previous solve
 was still running is counted (``late_ticks``). Off the wall clock (a simulated run paced by
@@ -113,13 +114,15 @@ class TaskResolver:
             BaseException: What the resolver raised in the worker (re-raised here).
         """
         with self._lock:
-            if self._busy:
+            late = self._busy
+            if late:
                 self.late_ticks += 1
             else:
                 self._pending, self._busy = request, True
                 self._done.clear()
                 self._wake.notify()
-        self._done.wait(self.wait_s)
+        if not late:   # the late solve's result is collected at a later tick, unwaited
+            self._done.wait(self.wait_s)
         return self._collect()
 
     def _collect(self) -> TaskResult | None:
