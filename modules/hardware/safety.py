@@ -46,6 +46,9 @@ from pneutrunk.modules.hardware.adapter import (
 )
 from pneutrunk.modules.profile.parameters import ModuleProfile
 
+#: Rounding allowance of clock comparisons [s] (times are float sums of control periods).
+_CLOCK_TOLERANCE_S = 1e-9
+
 
 class SafeState(enum.Enum):
     """What a module does when it faults or has not been commanded yet."""
@@ -498,15 +501,18 @@ class SafetyLayer:
         self._last_good_read_s = now
 
     def _check_watchdog(self, now: float, what: str) -> None:
-        timeout = self.config.watchdog_timeout_s
+        # Clock times are float sums of periods: a silence of exactly the timeout is not
+        # more than it, whatever the rounding.
+        timeout = self.config.watchdog_timeout_s + _CLOCK_TOLERANCE_S
         silent_s = now - self._last_good_read_s
         if silent_s > timeout:
             self._trip(FaultCode.WATCHDOG,
-                       f"no answer from the hardware for {silent_s:.3f} s > {timeout} s", now)
+                       f"no answer from the hardware for {silent_s:.3f} s > "
+                       f"{self.config.watchdog_timeout_s} s", now)
         elif self._armed and now - self._last_valid_command_s > timeout:
             self._trip(FaultCode.WATCHDOG,
-                       f"{what} for {now - self._last_valid_command_s:.3f} s > {timeout} s",
-                       now)
+                       f"{what} for {now - self._last_valid_command_s:.3f} s > "
+                       f"{self.config.watchdog_timeout_s} s", now)
 
     def _reset_monitor(self, reading: ModuleReading, now: float) -> None:
         self._mon = _Monitor(last_tilts_rad=(float(reading.tilts_rad[0]),
