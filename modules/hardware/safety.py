@@ -53,7 +53,9 @@ _CLOCK_TOLERANCE_S = 1e-9
 class SafeState(enum.Enum):
     """What a module does when it faults or has not been commanded yet."""
 
-    HOLD = "hold"  # keep the pressures it has (the tilt and stiffness stay)
+    # Keep the last applied command (before any command: the measured pressures), so the
+    # tilt and stiffness stay.
+    HOLD = "hold"
     VENT = "vent"  # exhaust every bellows to 0 bar (the module goes limp)
 
 
