@@ -267,6 +267,9 @@ class FollowOutcome:
             (finite differences over ``RATE_FILTER_S``).
         pressure_range_bar: ``(min, max)`` of every bellows pressure [bar].
         faults: Faults latched by the safety layers meanwhile.
+        time_s: ``(K,)`` time of every control cycle from the reference's start [s].
+        tip_position_m: ``(K, 3)`` the chain's tip position then [m].
+        reference_position_m: ``(K, 3)`` the reference's position then [m].
     """
 
     status: str
@@ -279,6 +282,10 @@ class FollowOutcome:
     peak_tip_speed_mm_s: float
     pressure_range_bar: tuple[float, float]
     faults: tuple[str, ...]
+    time_s: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
+    tip_position_m: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 3)))
+    reference_position_m: np.ndarray = field(repr=False,
+                                             default_factory=lambda: np.zeros((0, 3)))
 
 
 class Chain:
@@ -776,7 +783,7 @@ class Chain:
         if self.log is not None:
             self.log.event("path_start", t0, label=label, duration_s=reference.duration_s)
         self._motion = (reference, t0)
-        errors_m, angles_rad, tips = [], [], []
+        errors_m, angles_rad, tips, targets, times = [], [], [], [], []
         while self.time_s - t0 < reference.duration_s - 1e-9:
             self.step()
             pose = self.tip_pose()
@@ -784,6 +791,8 @@ class Chain:
             errors_m.append(goal.position_error_m(pose))
             angles_rad.append(goal.orientation_error_rad(pose))
             tips.append(pose.translation)
+            targets.append(goal.position_m)
+            times.append(self.time_s - t0)
         settled = self.settle(settle_timeout_s)
         last = reference(reference.duration_s)
         pose = self.tip_pose()
@@ -806,7 +815,8 @@ class Chain:
             float(errors.max(initial=0.0)),
             math.degrees(max(angles)) if angles else None, float(final_mm), settled,
             float(speeds.max(initial=0.0)) * 1e3,
-            (float(self._pressure_seen[0]), float(self._pressure_seen[1])), faults)
+            (float(self._pressure_seen[0]), float(self._pressure_seen[1])), faults,
+            np.asarray(times), tips_m, np.asarray(targets, dtype=float).reshape(-1, 3))
         if self.log is not None:
             self.log.event("path_end", self.time_s, label=label, status=outcome.status,
                            tracking_rms_mm=outcome.tracking_rms_mm,
