@@ -674,6 +674,9 @@ class Chain:
         self.fault = None
         self._fault_logged = False
         self._overruns.reset()
+        if self._wall_start is not None:
+            # Pace from now: the time spent faulted is not to be caught up at full speed.
+            self._wall_start = time.perf_counter() - self.time_s
 
     def _apply_fault_policy(self) -> None:
         """If a module faulted, every module takes the fault policy's safe state now."""
