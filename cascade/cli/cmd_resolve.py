@@ -20,6 +20,9 @@ def register(subparsers: Subcommands) -> None:
     add_goal_arguments(parser)
     parser.add_argument("--stiffness-bar", type=float, nargs="+", metavar="BAR",
                         help="requested P_agr per module (default: the config's) [bar]")
+    parser.add_argument("--budget-ms", type=float, default=None, metavar="MS",
+                        help="time budget of the solve [ms] (default: none); a goal not met "
+                             "by then ends 'timed_out' with the best targets found")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(func=run_resolve)
 
@@ -32,6 +35,8 @@ def result_dict(result) -> dict:  # noqa: ANN001 - a ResolverResult
         "position_err_mm": result.position_error_mm,
         "orientation_err_deg": ori,
         "iterations": result.iterations,
+        "restarts": result.restarts,
+        "out_of_reach": result.out_of_reach,
         "solve_ms": result.solve_time_s * 1e3,
         "modules": [{"alpha_x_deg": m.alpha_x_deg, "alpha_y_deg": m.alpha_y_deg,
                      "stiffness_bar": m.stiffness_bar,
@@ -48,16 +53,22 @@ def run_resolve(args: argparse.Namespace) -> int:
     from pneutrunk.cascade.config import config_from_argument
     from pneutrunk.cascade.model import build_chain
     from pneutrunk.cascade.resolver.solver import Resolver
+    from pneutrunk.modules.errors import InvalidInputError
 
+    budget = args.budget_ms
+    if budget is not None and not (math.isfinite(budget) and budget > 0.0):
+        raise InvalidInputError("--budget-ms", f"must be a positive number of ms, got {budget}")
     resolver = Resolver(build_chain(config_from_argument(args.config)))
-    result = resolver.solve(goal_from_args(args))
+    result = resolver.solve(goal_from_args(args),
+                            budget_s=None if budget is None else budget * 1e-3)
     out = result_dict(result)
     if args.json:
         print_json(out)
         return 0
     ori = "-" if result.orientation_error_deg is None else \
         f"{result.orientation_error_deg:.4f} deg"
-    print(f"status: {result.status}; residual {result.position_error_mm:.4f} mm, {ori}; "
+    reach = "; provably out of reach" if result.out_of_reach else ""
+    print(f"status: {result.status}{reach}; residual {result.position_error_mm:.4f} mm, {ori}; "
           f"{result.iterations} iterations, {result.solve_time_s * 1e3:.2f} ms")
     print(format_table(
         ("module", "alpha_x [deg]", "alpha_y [deg]", "P_agr [bar]", "min P_agr [bar]",

@@ -89,6 +89,31 @@ def test_resolve_reports_an_unreachable_goal(capsys):
     assert "status: unreachable" in out and "mm" in out
 
 
+def test_resolve_says_when_a_goal_is_provably_out_of_reach(capsys):
+    """0.4 m above the first joint of the 3-module chain (reach 0.4 m) plus 0.1 m."""
+    code, out, _ = run(capsys, "resolve", "default", "--pose", "0", "0", "0.58", "--json")
+    data = json.loads(out)
+    assert code == 0 and data["status"] == "unreachable" and data["out_of_reach"]
+    assert data["restarts"] == 0
+
+
+def test_resolve_with_a_budget_reports_a_timeout(capsys):
+    """A goal just off the workspace (it stalls near the goal, so a cold solve would search
+    with restarts) under a 1 ms budget: cut short, with the residual of the best targets."""
+    code, out, _ = run(capsys, "resolve", "default", "--pose", "0.08", "0", "0.45",
+                       "--budget-ms", "1", "--json")
+    data = json.loads(out)
+    assert code == 0 and data["status"] in ("timed_out", "unreachable")
+    assert data["solve_ms"] < 50.0 and math.isfinite(data["position_err_mm"])
+
+
+@pytest.mark.parametrize("budget", ["0", "-1"])
+def test_resolve_rejects_a_bad_budget_with_exit_2(capsys, budget):
+    code, _, err = run(capsys, "resolve", "default", "--pose", "0", "0", "0.4",
+                       "--budget-ms", budget)
+    assert code == 2 and "--budget-ms" in err
+
+
 BAD_CONFIGS = {
     "missing field": ("module_count: 2\n", 1, "name"),
     "unknown field": ("name: c\nmodule_count: 2\ncolour: red\n", 3, "colour"),
