@@ -232,6 +232,7 @@ class OpcUaLink(ChainLink):
         self._loop: _EventLoopThread | None = None
         self._session: _Session | None = None
         self._reconnecting: concurrent.futures.Future | None = None
+        self._pending_write: tuple[concurrent.futures.Future, list] | None = None
         self.reconnects = 0
 
     # -- ChainLink hooks ---------------------------------------------------------------------
@@ -248,6 +249,10 @@ class OpcUaLink(ChainLink):
         if self._reconnecting is not None:
             self._reconnecting.cancel()
             self._reconnecting = None
+        try:
+            self._check_pending_write()   # let the last setpoints (a safe state) arrive
+        except CommunicationError:
+            pass
         session, self._session = self._session, None
         if session is not None:
             try:
@@ -259,6 +264,7 @@ class OpcUaLink(ChainLink):
 
     def exchange_read(self) -> LinkSnapshot:
         """One Read of every slot's tilts and readbacks."""
+        self._check_pending_write()
         session = self._live_session()
         used, n = self.used_slots, len(self.used_slots)
         try:
@@ -285,9 +291,15 @@ class OpcUaLink(ChainLink):
         return LinkSnapshot(now, tilts, pressures)
 
     def exchange_write(self, setpoints_bar: np.ndarray, mask: np.ndarray) -> None:
-        """One Write of the setpoints of the masked slots."""
+        """One Write of the setpoints of the masked slots, not waited for.
+
+        The PLC applies a setpoint at its next task cycle anyway, so the loop does not wait
+        for the Write's answer: it is checked at the next exchange (a refused write raises
+        there, one cycle later), which takes one round trip off every cycle.
+        """
         from asyncua import ua
 
+        self._check_pending_write()
         session = self._live_session()
         nodes, values = [], []
         for i, slot in enumerate(self.used_slots):
@@ -297,10 +309,19 @@ class OpcUaLink(ChainLink):
                 nodes.append(session.write_nodes[3 * i + b])
                 values.append(ua.DataValue(ua.Variant(float(setpoints_bar[slot, b]),
                                                       ua.VariantType.Float)))
+        future = self._loop.submit(session.client.write_values(nodes, values, False))
+        self._pending_write = (future, nodes)
+
+    def _check_pending_write(self) -> None:
+        """Raise if the previous Write failed or was refused (waits for it if still open)."""
+        pending, self._pending_write = self._pending_write, None
+        if pending is None:
+            return
+        future, nodes = pending
         try:
-            results = self._loop.run(session.client.write_values(nodes, values, False),
-                                     self.settings.request_timeout_s)
+            results = future.result(self.settings.request_timeout_s)
         except Exception as exc:   # noqa: BLE001 - asyncua raises many kinds on a lost link
+            future.cancel()
             self._dropped(exc)
             raise CommunicationError(self.name, f"write failed: {_describe(exc)}") from exc
         for node, status in zip(nodes, results, strict=True):
