@@ -41,7 +41,7 @@ from pneutrunk.cascade.resolver.solver import Resolver
 from pneutrunk.planners.limits import MotionLimits
 from pneutrunk.planners.segments import Arc, Segment
 from pneutrunk.planners.timing import SegmentLimits, TimedPath, time_segments
-from pneutrunk.planners.waypoints import PathSpec, build_segments, waypoint_goal
+from pneutrunk.planners.waypoints import PathSpec, Waypoint, build_segments, waypoint_goal
 
 #: Tip travel between the samples of the Jacobian check [m].
 JACOBIAN_SAMPLE_M = 0.005
@@ -137,7 +137,8 @@ class Plan:
     Attributes:
         spec: The path planned, in world coordinates (:meth:`PathSpec.anchored`).
         approach: The goal to move to point to point before the path (``None``: the path
-            starts where the chain is).
+            starts where the chain is, also when the chain already is at the path's start
+            within its tolerances: plan again after the approach to follow).
         start_tilts_rad: Tilts ``(N, 2)`` the path is timed from [rad]: the chain's, or
             the resolver's targets of the approach.
         timed: The timed path (also when refused, for its duration and peaks; ``None`` when
@@ -269,6 +270,14 @@ def _jacobian_check(resolver: Resolver, segments: Sequence[Segment],
                                                                    float(s), result))
         out.append(worst)
     return out
+
+
+def _at(spec: PathSpec, waypoint: Waypoint, pose: pin.SE3, stiffness_bar: np.ndarray) -> bool:
+    """Whether ``pose`` is within the path's tolerances of ``waypoint`` (world coordinates)."""
+    goal = waypoint_goal(waypoint, spec.frame, stiffness_bar)
+    ori = goal.orientation_error_rad(pose)
+    return goal.position_error_m(pose) * 1e3 <= spec.tolerance_mm and (
+        ori is None or math.degrees(ori) <= spec.tolerance_deg)
 
 
 def _refusal(spec: PathSpec, t_s: float, item: int,
@@ -409,7 +418,10 @@ def plan(spec: PathSpec, resolver: Resolver, start_tilts_rad: np.ndarray,
     stiffness0 = np.asarray(start_stiffness_bar, dtype=float).reshape(-1)
     spec = spec.anchored(chain.model.tip_pose(tilts0).translation)
     approach = None
-    if spec.start is not None:
+    here = chain.model.tip_pose(tilts0)
+    if spec.start is not None and _at(spec, spec.start, here, stiffness0):
+        here = pin.SE3(here.rotation, np.asarray(spec.start.position_m))
+    elif spec.start is not None:
         approach = waypoint_goal(spec.start, spec.frame, stiffness0)
         sequence = _Sequence(resolver, spec, tilts0, stiffness0)
         result = sequence.solve(approach)
@@ -419,10 +431,9 @@ def plan(spec: PathSpec, resolver: Resolver, start_tilts_rad: np.ndarray,
             return Plan(spec, approach, tilts0, None, limits, refused, _no_samples(n),
                         _no_peaks(n), float(task_period_s), 0, time.perf_counter() - started)
         tilts0, stiffness0 = sequence.tilts_rad, sequence.stiffness_bar
-    start = chain.model.tip_pose(tilts0)
-    if approach is not None:   # exactly where the user put it, not the resolver's residual off
-        start = pin.SE3(start.rotation, np.asarray(approach.position_m))
-    segments = build_segments(spec, start, stiffness0)
+        # Exactly where the user put it, not the resolver's residual off.
+        here = pin.SE3(chain.model.tip_pose(tilts0).rotation, np.asarray(approach.position_m))
+    segments = build_segments(spec, here, stiffness0)
     tilt_rates = _jacobian_check(resolver, segments, _Sequence(resolver, spec, tilts0, stiffness0))
     seg_limits = [_segment_limits(s, limits, r) for s, r in zip(segments, tilt_rates,
                                                                  strict=True)]

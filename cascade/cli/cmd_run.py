@@ -1,4 +1,7 @@
-"""``cascade run CONFIG --pose X Y Z [...]``: one end-effector goal in closed loop."""
+"""``cascade run CONFIG --pose X Y Z [...]``: one end-effector goal in closed loop.
+
+``cascade run CONFIG --path PATH.yaml``: a planned path instead (:mod:`.cmd_plan`).
+"""
 
 from __future__ import annotations
 
@@ -31,7 +34,11 @@ def register(subparsers: Subcommands) -> None:
                     "cycle up to the fault), 130 on Ctrl-C, 143 on SIGTERM.")
     parser.add_argument("config", type=Path,
                         help="chain YAML, or 'default' for the built-in 3 modules")
-    add_goal_arguments(parser)
+    add_goal_arguments(parser, required=False)
+    parser.add_argument("--path", type=Path, metavar="PATH.yaml",
+                        help="follow this planned path instead of one --pose goal: it is "
+                             "checked first and refused (exit 1, nothing sent) when a sample "
+                             "is out of reach")
     parser.add_argument("--timeout-s", type=float, default=15.0,
                         help="settling time allowed [s]")
     parser.add_argument("--viz", action="store_true", help="show the run in MeshCat")
@@ -56,7 +63,16 @@ def run_command(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.timeout_s) and args.timeout_s > 0):
         raise InvalidInputError("--timeout-s", "must be a positive number of seconds")
     exit_on_sigterm()
+    if (args.pose is None) == (args.path is None):
+        raise InvalidInputError("--pose/--path", "give exactly one of --pose and --path")
     config = load_chain_config(args.config)
+    if args.path is not None:
+        from pneutrunk.cascade.cli.cmd_plan import run_path
+
+        try:
+            return run_path(args, config)
+        except ChainFaultError as fault:
+            return report_fault("run", fault, args.json)
     goal = goal_from_args(args)
     viewer = None
     if args.viz or args.record is not None:

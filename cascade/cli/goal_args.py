@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 
 
-def add_goal_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add ``--pose X Y Z [--rpy-deg R P Y | --axis X Y Z]``."""
-    parser.add_argument("--pose", type=float, nargs=3, metavar=("X", "Y", "Z"), required=True,
+def add_goal_arguments(parser: argparse.ArgumentParser, required: bool = True) -> None:
+    """Add ``--pose X Y Z [--rpy-deg R P Y | --axis X Y Z]`` (``--pose`` required or not)."""
+    parser.add_argument("--pose", type=float, nargs=3, metavar=("X", "Y", "Z"), required=required,
                         help="tool position in the world [m]")
     group = parser.add_mutually_exclusive_group()
     group.add_argument("--rpy-deg", type=float, nargs=3, metavar=("R", "P", "Y"),
