@@ -436,6 +436,8 @@ async def _apply_security(client: Any, security: OpcUaSecurity, name: str) -> No
         warnings.warn(f"OPC UA link {name}: no signing or encryption (security: none)",
                       InsecureLinkWarning, stacklevel=2)
     else:
+        client.application_uri = await _application_uri(security.certificate,
+                                                        client.application_uri)
         policy = getattr(security_policies, f"SecurityPolicy{security.policy}")
         mode = getattr(ua.MessageSecurityMode, security.mode)
         try:
@@ -454,6 +456,20 @@ async def _apply_security(client: Any, security: OpcUaSecurity, name: str) -> No
     elif security.policy != SECURITY_NONE:
         await client.load_client_certificate(security.certificate)
         await client.load_private_key(security.private_key)
+
+
+async def _application_uri(certificate: str, default: str) -> str:
+    """The application URI a certificate names (the client must present the same one)."""
+    from asyncua.crypto import uacrypto
+    from cryptography import x509
+
+    try:
+        cert = await uacrypto.load_certificate(certificate)
+        names = cert.extensions.get_extension_for_class(x509.SubjectAlternativeName)
+    except (OSError, ValueError, x509.ExtensionNotFound):
+        return default
+    uris = names.value.get_values_for_type(x509.UniformResourceIdentifier)
+    return uris[0] if uris else default
 
 
 async def _quiet_disconnect(client: Any) -> None:

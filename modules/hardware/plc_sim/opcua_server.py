@@ -27,7 +27,7 @@ from pneutrunk.modules.hardware.opcua import BR_PV_NAMESPACE_URI, STATUS_OK, Opc
 from pneutrunk.modules.hardware.plc_sim.twin_task import TASK_PERIOD_S, PlcTwin
 
 #: The application URI the framework's OPC UA client presents (its certificate names it).
-CLIENT_APPLICATION_URI = "urn:freeopcua:client"
+CLIENT_APPLICATION_URI = "urn:pneutrunk:cascade"
 SERVER_APPLICATION_URI = "urn:pneutrunk:plc-sim"
 #: A namespace registered before the PV namespace so its index is not a guessable constant.
 DECOY_NAMESPACE_URI = "urn:pneutrunk:plc-sim:system"
@@ -115,7 +115,11 @@ def _user_manager(settings: OpcUaServerSettings):
             if username is not None:
                 ok = settings.users.get(username) == password
                 return User(role=UserRole.User, name=username) if ok else None
-            if certificate is not None and uacrypto.der_from_x509(certificate) in trusted:
+            if certificate is None:
+                return None
+            der = certificate if isinstance(certificate, bytes) else \
+                uacrypto.der_from_x509(certificate)
+            if der in trusted:
                 return User(role=UserRole.User, name="certificate")
             return None
 
