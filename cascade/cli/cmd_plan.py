@@ -115,7 +115,9 @@ def plan_command(args: argparse.Namespace) -> int:
 def _refuse(chain, planned, as_json: bool) -> int:  # noqa: ANN001 - a Chain and a Plan
     """Log the refusal (no command was written), close the chain, report; exit code 1."""
     if chain.log is not None:
-        chain.log.event("path_refused", chain.time_s, **plan_dict(planned)["infeasible"])
+        refused = dict(plan_dict(planned)["infeasible"])
+        refused["sample_time_s"] = refused.pop("time_s")
+        chain.log.event("path_refused", chain.time_s, **refused)
     chain.close(f"refused: {planned.infeasible.detail}")
     if as_json:
         print_json({"status": "refused", "plan": plan_dict(planned)})
