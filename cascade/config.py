@@ -204,7 +204,7 @@ class UdpAdapterConfig(BaseModel):
     plc_max_value: int | None = Field(default=None, ge=1)
     slot: int | None = Field(default=None, ge=0)
     slot_count: int = Field(default=7, ge=1, le=200)
-    stale_after_s: float = Field(default=0.05, gt=0.0)
+    stale_after_s: float = Field(default=0.015, gt=0.0)
     connect_timeout_s: float = Field(default=3.0, gt=0.0, le=120.0)
 
 

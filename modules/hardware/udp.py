@@ -64,7 +64,8 @@ class UdpSettings:
         scale_per_bar: PLC units per bar of a setpoint (the PLC rounds to integers).
         plc_max_value: The PLC's clamp of a setpoint [PLC units].
         slot_count: Module slots per datagram (7).
-        stale_after_s: A reading older than this is no answer [s].
+        stale_after_s: A reading older than this is no answer [s] (default: one and a half
+            PLC cycles, so the watchdog counts from the PLC's last reading).
         connect_timeout_s: Longest wait for the first reading [s].
     """
 
@@ -76,7 +77,7 @@ class UdpSettings:
     scale_per_bar: float = 100.0
     plc_max_value: int = 500
     slot_count: int = SLOTS
-    stale_after_s: float = 0.05
+    stale_after_s: float = 0.015
     connect_timeout_s: float = 3.0
 
     def plc_applied_bar(self, values: np.ndarray) -> np.ndarray:
