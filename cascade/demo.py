@@ -119,6 +119,10 @@ def outcome_dict(goal: DemoGoal | None, outcome: GoalOutcome) -> dict:
         else round(outcome.orientation_err_deg, 4),
         "stiffness_bar": [round(s, 3) for s in outcome.stiffness_bar],
         "measured_p_agr_bar": [round(s, 3) for s in outcome.measured_p_agr_bar],
+        "commanded_pressures_bar": [[round(p, 4) for p in m]
+                                    for m in outcome.commanded_pressures_bar],
+        "measured_pressures_bar": [[round(p, 4) for p in m]
+                                   for m in outcome.measured_pressures_bar],
         "resolver_status": outcome.resolver_status,
         "settled": outcome.settled,
         "duration_s": round(outcome.duration_s, 3),

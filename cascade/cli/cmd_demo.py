@@ -20,13 +20,19 @@ def register(subparsers: Subcommands) -> None:
                     "and report the reached errors. Default chain: 3 simulated modules. Exit "
                     "code 0 when every goal ends as expected, 1 when one does not, 2 on "
                     "invalid input, 3 when a safety fault ended the run (as cascade run).")
-    parser.add_argument("--config", type=Path, help="chain YAML (default: built-in 3 modules)")
+    parser.add_argument("--config", type=Path, metavar="FILE.yaml",
+                        help="chain YAML (default: built-in 3 modules)")
     parser.add_argument("--no-viz", action="store_true", help="do not start MeshCat")
+    parser.add_argument("--exit", action="store_true",
+                        help="end when the goals are done (default with the viewer: keep "
+                             "serving the final scene until Ctrl-C)")
     parser.add_argument("--record", type=Path, metavar="FILE.html",
-                        help="save the run as a static HTML animation")
+                        help="save the run as a static HTML animation (rendered headless, "
+                             "as fast as the machine runs: no live viewer)")
     parser.add_argument("--log", type=Path, metavar="FILE.jsonl",
                         help="write the run log (JSON lines, flushed as written)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of the sensor noise (an integer >= 0) [1]")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--adapter", choices=("sim", "opcua", "udp"), default="sim",
                         help="drive the twin in this process (sim), or through a simulated "
@@ -74,20 +80,18 @@ def load_chain_config(path: Path | None):
 def run_demo_command(args: argparse.Namespace) -> int:
     """Run ``cascade demo``."""
     from pneutrunk.cascade.cli.cmd_run import report_fault
-    from pneutrunk.cascade.demo import demo_goals, outcome_dict, run_demo
+    from pneutrunk.cascade.demo import demo_goals, run_demo
     from pneutrunk.cascade.model import build_chain
     from pneutrunk.cascade.runtime.fault_policy import ChainFaultError
     from pneutrunk.cascade.runtime.runtime import Chain
-    from pneutrunk.cascade.warmup import KernelWarmup
 
     exit_on_sigterm()
     config = load_chain_config(args.config)
-    # Says so if kernels compile (first run).
-    warmup = KernelWarmup(command_name="cascade demo").start()
+    # A recording is rendered headless; only a live view runs on the wall clock.
+    show = not args.no_viz and args.record is None
     viewer = None
-    if not args.no_viz or args.record is not None:
-        viewer = open_viewer(build_chain(config).model, not args.no_viz, args.record,
-                             args.json)
+    if show or args.record is not None:
+        viewer = open_viewer(build_chain(config).model, show, args.record, args.json)
     plc = contextlib.ExitStack()   # the simulated PLC's child process, stopped in finally
     if args.adapter != "sim":
         from pneutrunk.cascade.cli.plc_child import simulated_plc
@@ -96,10 +100,9 @@ def run_demo_command(args: argparse.Namespace) -> int:
                                                  args.adapter))
     try:
         chain = Chain(config, seed=args.seed, log_path=args.log, viewer=viewer,
-                      realtime=not args.no_viz)
+                      realtime=show)
     except BaseException:
         plc.close()
-        warmup.stop()
         raise
     for warning in chain.warnings:
         print(f"cascade demo: warning: {warning}", file=sys.stderr)
@@ -121,15 +124,36 @@ def run_demo_command(args: argparse.Namespace) -> int:
             if args.record is not None:
                 viewer.save_html(args.record)
             timing = chain.timing()
+            chain.viewer = None  # the viewer outlives the chain: it serves the final scene
+        code = print_demo_result(args, chain, config, result, timing)
+        if show and not args.exit:
+            serve_until_interrupted(viewer.url, sys.stderr if args.json else sys.stdout)
+        return code
     except ChainFaultError as fault:
         return report_fault("demo", fault, args.json)
     finally:
         plc.close()
-        warmup.stop()
         if bar is not None:
             bar.close()
         if viewer is not None:
             viewer.close()
+
+
+def serve_until_interrupted(url: str, stream) -> None:  # noqa: ANN001 - a text stream
+    """Say that the viewer stays, then wait for Ctrl-C (KeyboardInterrupt, exit code 130)."""
+    import time
+
+    print(f"goals done; MeshCat keeps showing the final scene at {url} until Ctrl-C "
+          "(--exit ends at once)", file=stream, flush=True)
+    while True:
+        time.sleep(3600.0)
+
+
+def print_demo_result(args: argparse.Namespace, chain, config, result,  # noqa: ANN001
+                      timing) -> int:  # noqa: ANN001
+    """Print the demo's table (or JSON); returns the exit code."""
+    from pneutrunk.cascade.demo import outcome_dict
+
     if args.json:
         print_json({"modules": chain.module_count,
                     "goals": [outcome_dict(g, o) for g, o in zip(result.goals, result.outcomes,
