@@ -289,6 +289,12 @@ def load_point_cloud(path: str | Path, columns: str | Sequence[str] = DEFAULT_CO
         raise DataFileError(file, "the file has no rows")
     first_row, first_cells = numbered[0]
     has_header = _is_header(first_cells, names) if header is None else header
+    labels = [str(c).strip() if c is not None else "" for c in first_cells]
+    if (has_header and tuple(names) == DEFAULT_COLUMNS and len(labels) > len(names)
+            and all(n in labels for n in COLUMN_NAMES)):
+        # A wider file whose header names the paper's columns (a rig sweep's cloud, with
+        # spreads and readbacks beside them): read those, skip the rest.
+        names = tuple(label if label in COLUMN_NAMES else SKIP for label in labels)
     if has_header:
         for pos, cell in enumerate(first_cells[:len(names)]):
             label = str(cell).strip() if cell is not None else ""

@@ -165,3 +165,184 @@ def test_calibrate_real_file_as_it_is(tmp_path, capsys):
     lo, hi = summary["validity"]["p_agr_range_bar"]
     assert lo <= 7.5 and hi >= 10.5
     assert summary["validity"]["region_levels"] >= 6
+
+
+# -- cascade sweep --config: on the module's adapter, resumable ------------------------------
+
+CHAIN_1 = """name: sweep_1
+module_count: 1
+module_defaults: {profile: pneutrunk, stiffness_bar: 9.0, adapter: sim}
+rates: {task_rate_hz: 50, control_rate_hz: 100, physics_rate_hz: 1000}
+"""
+SHORT = ["--module", "1", "--step-bar", "2.4", "--samples", "40"]   # 27 points
+
+
+@pytest.fixture()
+def chain_1(tmp_path):
+    path = tmp_path / "chain_1.yaml"
+    path.write_text(CHAIN_1)
+    return path
+
+
+def _sweep_cli(*args, preexec=None, timeout=300):
+    import subprocess
+    import sys
+
+    return subprocess.Popen([sys.executable, "-m", "pneutrunk.cascade", "sweep", *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=preexec)
+
+
+def _rows(path):
+    return max(0, path.read_text().count("\n") - 1) if path.exists() else 0
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("sweep")
+    (tmp / "chain_1.yaml").write_text(CHAIN_1)
+    out = tmp / "full.csv"
+    proc = _sweep_cli("--config", str(tmp / "chain_1.yaml"), *SHORT, "-o", str(out), "--json")
+    stdout, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 0, stderr
+    assert json.loads(stdout)["points"] == 27
+    return np.loadtxt(out, delimiter=",", skiprows=1)
+
+
+def test_sweep_killed_three_times_resumes_to_the_uninterrupted_cloud(chain_1, tmp_path,
+                                                                     uninterrupted):
+    import signal
+    import time
+
+    from pneutrunk.modules.profile.parameters import get_profile
+
+    out = tmp_path / "cloud.csv"
+    kills = np.sort(np.random.default_rng(9).choice(np.arange(2, 25), 3, replace=False))
+    for i, kill_at in enumerate(kills):
+        proc = _sweep_cli("--config", str(chain_1), *SHORT, "-o", str(out),
+                          *(["--resume"] if i else []))
+        deadline = time.monotonic() + 240
+        while _rows(out) < kill_at and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.02)
+        proc.send_signal(signal.SIGKILL)
+        proc.communicate(timeout=30)
+        assert proc.returncode == -signal.SIGKILL
+    proc = _sweep_cli("--config", str(chain_1), *SHORT, "-o", str(out), "--resume", "--json")
+    stdout, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 0, stderr
+    assert json.loads(stdout)["resumed_from"] >= kills[-1]
+    got = np.loadtxt(out, delimiter=",", skiprows=1)
+    assert got.shape == uninterrupted.shape == (27, 13)
+    np.testing.assert_array_equal(got[:, 2:6], uninterrupted[:, 2:6])   # pressures, point
+    adc_step = get_profile("pneutrunk").sensor.quantisation_deg
+    assert np.abs(got[:, :2] - uninterrupted[:, :2]).max() <= adc_step
+
+
+@pytest.fixture()
+def small_sweep(chain_1, tmp_path, capsys):
+    out = tmp_path / "cloud.csv"
+    assert main(["sweep", "--config", str(chain_1), "--module", "1", "--step-bar", "4.8",
+                 "--samples", "5", "-o", str(out), "--json"]) == 0
+    capsys.readouterr()
+    return out
+
+
+@pytest.mark.parametrize(
+    ("change", "needle"),
+    [(["--step-bar", "2.4"], "grid: "),
+     (["--samples", "9"], "plan: samples 5 -> 9"),
+     (["--seed", "3"], "config: sim_seed 0 -> 3")],
+)
+def test_resume_with_another_grid_or_config_is_refused(chain_1, small_sweep, capsys, change,
+                                                       needle):
+    before = small_sweep.read_bytes()
+    args = ["sweep", "--config", str(chain_1), "--module", "1", "--step-bar", "4.8",
+            "--samples", "5", "-o", str(small_sweep), "--resume"]
+    for i in range(0, len(change), 2):   # replace the option's value (or add it)
+        if change[i] in args:
+            args[args.index(change[i]) + 1] = change[i + 1]
+        else:
+            args += change[i:i + 2]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert needle in err and "cannot resume" in err and len(err.splitlines()) == 1
+    assert small_sweep.read_bytes() == before
+
+
+def test_resume_with_another_module_config_is_refused(chain_1, small_sweep, capsys):
+    chain_1.write_text(CHAIN_1.replace("physics_rate_hz: 1000", "physics_rate_hz: 2000"))
+    assert main(["sweep", "--config", str(chain_1), "--module", "1", "--step-bar", "4.8",
+                 "--samples", "5", "-o", str(small_sweep), "--resume"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "config: rates" in err and len(err.splitlines()) == 1
+
+
+def test_fresh_sweep_over_an_existing_cloud_is_refused(chain_1, small_sweep, capsys):
+    before = small_sweep.read_bytes()
+    assert main(["sweep", "--config", str(chain_1), "--module", "1", "--step-bar", "4.8",
+                 "-o", str(small_sweep)]) == 2
+    assert "pass --resume" in capsys.readouterr().err
+    assert small_sweep.read_bytes() == before
+
+
+def test_torn_last_line_is_dropped_and_measured_again(chain_1, small_sweep, capsys):
+    lines = small_sweep.read_text().splitlines(keepends=True)
+    small_sweep.write_text("".join(lines[:-2]) + lines[-2][:17])   # 6 rows and a torn 7th
+    assert main(["sweep", "--config", str(chain_1), "--module", "1", "--step-bar", "4.8",
+                 "--samples", "5", "-o", str(small_sweep), "--resume", "--json"]) == 0
+    captured = capsys.readouterr()
+    assert "dropped the torn last line" in captured.err
+    assert json.loads(captured.out)["resumed_from"] == 6
+    got = np.loadtxt(small_sweep, delimiter=",", skiprows=1)
+    np.testing.assert_array_equal(got[:, 5], np.arange(8))
+
+
+def test_full_disk_stops_with_one_line_and_keeps_the_rows(chain_1, tmp_path):
+    """RLIMIT_FSIZE: the kernel refuses to grow the cloud past a size (EFBIG), as on a full disk."""
+    import resource
+
+    out = tmp_path / "cloud.csv"
+    size = 2600     # every file of the child: the manifest fits, the 27-point cloud does not
+
+    def limit() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (size, size))
+
+    proc = _sweep_cli("--config", str(chain_1), "--module", "1", "--step-bar", "2.4",
+                      "--samples", "5", "-o", str(out), "--json", preexec=limit)
+    _, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 2
+    err = stderr.strip().splitlines()
+    assert len(err) == 1 and "File too large" in err[0] and "resume" in err[0]
+    kept = _rows(out)
+    assert kept >= 1 and f"{kept} point(s) recorded are kept" in err[0]
+    assert kept < 27 and out.stat().st_size <= size
+    data = np.loadtxt(out, delimiter=",", skiprows=1, ndmin=2)
+    np.testing.assert_array_equal(data[:, 5], np.arange(kept))
+    assert out.read_text().endswith("\n")
+
+
+def test_read_only_output_stops_with_one_line(chain_1, small_sweep, capsys):
+    """``chattr +i`` makes the cloud immutable: the file system refuses writes, also to root."""
+    import shutil
+    import subprocess
+
+    lines = small_sweep.read_text().splitlines(keepends=True)
+    small_sweep.write_text("".join(lines[:-3]))
+    before = small_sweep.read_bytes()
+    chattr = shutil.which("chattr")
+    if chattr is None or subprocess.run([chattr, "+i", str(small_sweep)]).returncode != 0:
+        pytest.skip("chattr +i is not available here")
+    try:
+        code = main(["sweep", "--config", str(chain_1), "--module", "1", "--step-bar", "4.8",
+                     "--samples", "5", "-o", str(small_sweep), "--resume"])
+    finally:
+        subprocess.run([chattr, "-i", str(small_sweep)], check=True)
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "not permitted" in err and len(err.splitlines()) == 1
+    assert small_sweep.read_bytes() == before
+
+
+def test_sweep_module_out_of_range_exits_2(chain_1, tmp_path, capsys):
+    assert main(["sweep", "--config", str(chain_1), "--module", "2", "-o",
+                 str(tmp_path / "c.csv")]) == 2
+    assert "--module must name one of the chain's 1 modules" in capsys.readouterr().err
