@@ -17,8 +17,8 @@ def register(subparsers: Subcommands) -> None:
                     "(tilt limits only), in the same run; report median and p95 time per "
                     "goal and the worst residual. Needs pin-pink, mink, mujoco and daqp.")
     parser.add_argument("--sizes", type=int, nargs="+", default=[3, 10, 20], metavar="N",
-                        help="chain sizes (module counts)")
-    parser.add_argument("--goals", type=int, default=40, help="goals per size")
+                        help="chain sizes [modules]")
+    parser.add_argument("--goals", type=int, default=40, help="goals per size [goals]")
     parser.add_argument("--seed", type=int, default=0, help="seed of the random goals")
     parser.add_argument("--order", choices=("blocks", "interleaved"), default="blocks",
                         help="time each solver on all goals in blocks (twice, swapped order, "

@@ -36,9 +36,11 @@ def register(subparsers: Subcommands) -> None:
     where = parser.add_mutually_exclusive_group()
     where.add_argument("--endpoint", help="OPC UA URL to serve (default opc.tcp://127.0.0.1:4840)")
     where.add_argument("--port", type=int,
-                       help="UDP: the PLC's setpoint port (the reading port is the next one)")
+                       help="UDP: the PLC's setpoint port (the reading port is the next one) "
+                            "[port number]")
     parser.add_argument("--bind", default="127.0.0.1", help="UDP: address the PLC binds")
-    parser.add_argument("--pc-port", type=int, help="UDP: the PC's reading port to send to")
+    parser.add_argument("--pc-port", type=int, help="UDP: the PC's reading port to send "
+                                                                    "to [port number]")
     parser.add_argument("--certificate", type=Path, help="OPC UA: server certificate (DER)")
     parser.add_argument("--private-key", type=Path, help="OPC UA: server private key (PEM)")
     parser.add_argument("--user", help="OPC UA: accepted user name (password from "
@@ -48,7 +50,7 @@ def register(subparsers: Subcommands) -> None:
     parser.add_argument("--trust-client-cert", type=Path, action="append", default=[],
                         help="OPC UA: client certificate accepted as a user identity")
     parser.add_argument("--drop-rate", type=float, default=0.0,
-                        help="fraction of datagrams lost (OPC UA: of task I/O cycles)")
+                        help="fraction of datagrams lost (OPC UA: of task I/O cycles) [1]")
     parser.add_argument("--delay-ms", type=float, default=0.0,
                         help="transport delay of the readings [ms]")
     parser.add_argument("--freeze-after-s", type=float, help="tilt sensors freeze then [s]")

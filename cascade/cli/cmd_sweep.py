@@ -43,7 +43,8 @@ def register(subparsers: Subcommands) -> None:
                     "adapter (resumable, one fsynced row per point). Without: the "
                     "quasi-static twin sweep of --profile.")
     parser.add_argument("--config", help="chain YAML: sweep one of its modules on its adapter")
-    parser.add_argument("--module", type=int, help="1-based module of --config to sweep")
+    parser.add_argument("--module", type=int,
+                        help="module of --config to sweep [1-based module number]")
     parser.add_argument("--resume", action="store_true",
                         help="continue the sweep recorded in --output (its manifest must match)")
     parser.add_argument("--profile", default="pneutrunk",
@@ -64,7 +65,7 @@ def register(subparsers: Subcommands) -> None:
     parser.add_argument("--settle-timeout-s", type=float, default=d.settle_timeout_s,
                         help="longest wait; the point is recorded with settled=0 [s]")
     parser.add_argument("--samples", type=int, default=d.samples,
-                        help="readings averaged per point (M)")
+                        help="readings averaged per point (M) [readings]")
     parser.add_argument("--ramp-bar-per-s", type=float, default=d.ramp_rate_bar_per_s,
                         help="largest command rate between points [bar/s]")
     parser.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (twin)")

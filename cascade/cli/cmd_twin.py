@@ -10,11 +10,17 @@ from pneutrunk.cascade.cli.output import format_table, print_json, progress_bar
 
 def register(subparsers: Subcommands) -> None:
     """Add ``twin`` and its ``report`` action."""
-    parser = subparsers.add_parser("twin", help="inspect the simulated module twin")
+    parser = subparsers.add_parser(
+        "twin", help="inspect the simulated module twin",
+        description="Inspect the simulated module twin (the plant every simulated run drives). "
+                    "ACTION 'report' measures it against the paper's facts.")
     actions = parser.add_subparsers(dest="action", metavar="ACTION")
     actions.required = True
     report = actions.add_parser(
-        "report", help="measure tilt extremes, step response, slow return and hysteresis")
+        "report", help="measure tilt extremes, step response, slow return and hysteresis",
+        description="Measure the module twin against the paper: tilt extremes at 0-5 bar "
+                    "(Table 1), the 0 -> 5 bar step (rise time, overshoot), the slow passive "
+                    "return and the hysteresis of the free length, each beside its target.")
     source = report.add_mutually_exclusive_group()
     source.add_argument("--profile", default="pneutrunk", help="built-in module profile name")
     source.add_argument("--profile-file", metavar="YAML",

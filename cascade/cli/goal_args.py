@@ -23,6 +23,7 @@ def goal_from_args(args: argparse.Namespace):  # noqa: ANN201 - a Goal
     ``args.stiffness_bar``, when the command has it, is the requested P_agr per module.
     """
     from pneutrunk.cascade.goals import AxisGoal, PoseGoal, PositionGoal
+    from pneutrunk.modules.errors import InvalidInputError
 
     requested = getattr(args, "stiffness_bar", None)
     stiffness = None if requested is None else tuple(requested)
@@ -30,5 +31,7 @@ def goal_from_args(args: argparse.Namespace):  # noqa: ANN201 - a Goal
         return PoseGoal.from_rpy_deg(tuple(args.pose), tuple(args.rpy_deg),
                                      stiffness_bar=stiffness)
     if args.axis is not None:
+        if not any(args.axis):
+            raise InvalidInputError("--axis", "must be a non-zero direction")
         return AxisGoal(tuple(args.pose), axis=tuple(args.axis), stiffness_bar=stiffness)
     return PositionGoal(tuple(args.pose), stiffness_bar=stiffness)
