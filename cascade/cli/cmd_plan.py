@@ -136,14 +136,18 @@ def run_path(args: argparse.Namespace, config) -> int:  # noqa: ANN001 - a Chain
     """
     from pneutrunk.cascade.cli.cmd_demo import open_viewer
     from pneutrunk.cascade.model import build_chain
-    from pneutrunk.cascade.runtime.runtime import Chain
+    from pneutrunk.cascade.runtime.runtime import Chain, RuntimeOptions
+    from pneutrunk.modules.errors import InvalidInputError
     from pneutrunk.planners.path_file import load_path
 
     spec = load_path(args.path)
     viewer = None
     if args.viz or args.record is not None:
         viewer = open_viewer(build_chain(config).model, args.viz, args.record, args.json)
-    chain = Chain(config, log_path=args.log, viewer=viewer, realtime=args.viz)
+    if not (math.isfinite(args.lead_s) and 0.0 <= args.lead_s <= 2.0):
+        raise InvalidInputError("--lead-s", "must be a number of seconds in [0, 2]")
+    chain = Chain(config, log_path=args.log, viewer=viewer, realtime=args.viz,
+                  options=RuntimeOptions(reference_lead_s=args.lead_s))
     for warning in chain.warnings:
         print(f"cascade run: warning: {warning}", file=sys.stderr)
     planned = _plan(chain, spec)          # from home, before anything is started
@@ -168,7 +172,7 @@ def run_path(args: argparse.Namespace, config) -> int:  # noqa: ANN001 - a Chain
                                settle_timeout_s=args.timeout_s)
         if args.record is not None:
             viewer.save_html(args.record)
-    result = {"status": outcome.status, "path": spec.name,
+    result = {"status": outcome.status, "path": spec.name, "lead_s": args.lead_s,
               "duration_s": round(outcome.duration_s, 4),
               "tracking_rms_mm": round(outcome.tracking_rms_mm, 4),
               "tracking_max_mm": round(outcome.tracking_max_mm, 4),

@@ -75,6 +75,7 @@ def test_run_refuses_before_any_command_is_written(capsys, too_far, tmp_path) ->
     (("run", "default"), "exactly one of --pose and --path"),
     (("run", "default", "--pose", "0", "0", "0.45", "--path", "x.yaml"), "exactly one"),
     (("plan", "default", "--path", "missing.yaml"), "cannot read the path file"),
+    (("run", "default", "--path", str(SQUARE), "--lead-s", "5"), "--lead-s"),
 ])
 def test_bad_input_exits_2_in_one_line(capsys, argv, message) -> None:
     code, _, err = run(capsys, *argv)
