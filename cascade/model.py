@@ -5,7 +5,9 @@ DESIGN 4.1: YAML -> :class:`~pneutrunk.cascade.config.ChainConfig` -> URDF
 (:class:`pneutrunk.modules.physics.multibody.ChainModel` built from that URDF text). Each module
 also gets its feed-forward model (shipped default, a JSON file, or calibrated from the twin) and its
 *calibrated tilt range*: the model's validity box intersected with the profile's mechanical
-stops and the config's optional narrower limits.
+stops and the config's optional narrower limits, and its *tilt region* (a model of format
+version 2: the measured tilt polygon of each ``P_agr`` level), inside which the resolver keeps
+the module's targets.
 
 Example::
 
@@ -27,6 +29,7 @@ import numpy as np
 from pneutrunk.cascade.config import FF_DEFAULT, FF_TWIN, ChainConfig
 from pneutrunk.cascade.errors import CascadeError
 from pneutrunk.modules.calibration.feedforward import FeedForwardModel, load_default_model
+from pneutrunk.modules.calibration.validity import TiltRegion
 from pneutrunk.modules.physics.multibody import ChainModel, Payload, chain_urdf
 from pneutrunk.modules.profile.parameters import ModuleProfile, get_profile
 
@@ -67,6 +70,9 @@ class BuiltChain:
             (min, max) [rad].
         p_agr_range_bar: ``P_agr`` range of each module's model ``(N, 2)`` [bar].
         stiffness_bar: Preferred ``P_agr`` of each module ``(N,)`` [bar].
+        tilt_regions: Each module's validity region (the measured tilt polygon per
+            ``P_agr`` level, :mod:`pneutrunk.modules.calibration.validity`), ``None`` for a
+            model with a box validity only; targets stay inside it.
     """
 
     config: ChainConfig
@@ -77,6 +83,7 @@ class BuiltChain:
     tilt_limits_rad: np.ndarray
     p_agr_range_bar: np.ndarray
     stiffness_bar: np.ndarray
+    tilt_regions: tuple[TiltRegion | None, ...] = ()
 
     @property
     def module_count(self) -> int:
@@ -173,6 +180,7 @@ def build_chain(config: ChainConfig) -> BuiltChain:
     n = len(profiles)
     limits = np.empty((n, 2, 2))
     p_range = np.empty((n, 2))
+    regions: list[TiltRegion | None] = []
     for k, (module, profile, ff) in enumerate(zip(config.modules, profiles, models,
                                                   strict=True)):
         v = ff.validity
@@ -186,7 +194,10 @@ def build_chain(config: ChainConfig) -> BuiltChain:
                                    f"configured {user}) [deg]")
             limits[k, axis] = np.radians([lo, hi])
         p_range[k] = v.p_agr_range_bar
+        regions.append(None if v.region is None
+                       else v.region.within_box(np.degrees(limits[k])))
     stiffness = np.array([m.stiffness_bar for m in config.modules])
     return BuiltChain(config=config, profiles=tuple(profiles), feedforward=models, urdf=urdf,
                  model=chain_model, tilt_limits_rad=limits, p_agr_range_bar=p_range,
-                 stiffness_bar=stiffness)
+                 stiffness_bar=stiffness,
+                 tilt_regions=tuple(regions))

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pneutrunk.cascade.resolver.solver import Resolver
+from pneutrunk.modules.calibration.validity import ChainRegions
 
 
 @dataclass(frozen=True)
@@ -28,6 +29,8 @@ class TargetCheck:
             (modules whose load no ``P_agr`` in range carries are held to the range top).
         pressure_bar: Largest excursion of a feed-forward bellows pressure beyond its band
             [bar].
+        region_deg: Largest excursion of a module's tilt beyond its measured tilt region at
+            its ``P_agr`` [deg] (``-inf`` when no module's model has a region).
     """
 
     finite: bool
@@ -35,6 +38,7 @@ class TargetCheck:
     p_agr_bar: float
     load_bar: float
     pressure_bar: float
+    region_deg: float = -np.inf
 
     def ok(self, tol: float = 1e-9, load_tol_bar: float = 1e-3) -> bool:
         """All limits hold and nothing is NaN.
@@ -45,8 +49,8 @@ class TargetCheck:
                 at every iterate, so ``P_agr`` may trail it by this much where the bellows
                 band stops the final settle.
         """
-        return self.finite and max(self.tilt_rad, self.p_agr_bar, self.pressure_bar) <= tol \
-            and self.load_bar <= load_tol_bar
+        return self.finite and max(self.tilt_rad, self.p_agr_bar, self.pressure_bar,
+                                   self.region_deg) <= tol and self.load_bar <= load_tol_bar
 
 
 def check_targets(resolver: Resolver, tilts_rad: np.ndarray,
@@ -72,7 +76,8 @@ def check_targets(resolver: Resolver, tilts_rad: np.ndarray,
     p = resolver.ff.pressures(tilts, s)
     lo, hi = resolver.pressure_band_bar
     pressure = float(np.max(np.maximum(lo - p, p - hi)))
-    return TargetCheck(bool(np.all(np.isfinite(p))), tilt, p_agr, load, pressure)
+    region = float(np.max(ChainRegions(resolver.chain.tilt_regions).excess_deg(tilts, s)))
+    return TargetCheck(bool(np.all(np.isfinite(p))), tilt, p_agr, load, pressure, region)
 
 
 def sample_feasible_targets(resolver: Resolver, rng: np.random.Generator | None = None,
@@ -118,6 +123,10 @@ def sample_feasible_targets(resolver: Resolver, rng: np.random.Generator | None 
                 t = np.repeat(tilts[k:k + 1], levels.size, axis=0)
                 p = _single_module(resolver, k, levels.size).pressures(t, levels)
                 levels = levels[np.all((p >= lo[k]) & (p <= hi[k]), axis=1)]
+            region = resolver.chain.tilt_regions[k] if resolver.chain.tilt_regions else None
+            if levels.size and region is not None:   # inside the measured region there
+                deg = np.degrees(tilts[k])
+                levels = levels[region.contains(deg[0], deg[1], levels)]
             if not levels.size:
                 bad[k] = True
             elif rng is None:

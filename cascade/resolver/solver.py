@@ -70,6 +70,7 @@ from pneutrunk.cascade.resolver.qp import (
 )
 from pneutrunk.cascade.resolver.reach import ReachBounds
 from pneutrunk.cascade.resolver.result import STATUSES, ModuleTarget, ResolverResult, Status
+from pneutrunk.modules.calibration.validity import ChainRegions
 
 __all__ = ["STATUSES", "InfeasibleStartError", "ModuleTarget", "Resolver", "ResolverResult",
            "Status"]
@@ -158,6 +159,9 @@ class Resolver:
         n = chain.module_count
         self.module_count = n
         self.ff = StackedFeedForward(chain.feedforward)
+        # Each module's measured tilt region per P_agr (models of format 2): iterates are
+        # pulled into it before the box clip and P_agr moves that would leave it are undone.
+        self._regions = ChainRegions(chain.tilt_regions)
         lim = cfg.limits
         self.load = LoadRule(chain, self.ff, math.radians(lim.max_gravity_sag_deg))
         self.qp = ResolverQP(n, qp_settings or QPSettings())
@@ -275,6 +279,8 @@ class Resolver:
     def _clip_start(self, tilts: np.ndarray, stiffness: np.ndarray
                     ) -> tuple[_Iterate, np.ndarray | None]:
         """The start clipped into the boxes, and which modules leave the band (None: none)."""
+        if self._regions:
+            tilts = self._regions.pull_inside(tilts, stiffness)
         clipped = _Iterate(np.array(tilts, dtype=float), np.array(stiffness, dtype=float))
         excess = np.empty((self.module_count, 3))
         if clip_into_band(self.ff.records, self._band, self._stiffness_lower_bar, clipped.tilts,
@@ -344,6 +350,9 @@ class Resolver:
         """
         out = np.empty(self.module_count)
         toward_preference(self.ff.records, self._band, tilts, stiffness, wanted, lo, hi, out)
+        if self._regions:
+            leaves = self._regions.excess_deg(tilts, out) > 0.0
+            out[leaves] = stiffness[leaves]
         return out
 
     def _clip_step(self, iterate: _Iterate, step: QPSolution, stiffness_floor: np.ndarray,
@@ -356,6 +365,8 @@ class Resolver:
         """
         np.add(iterate.tilts, step.dq, out=proposal.tilts)
         np.add(iterate.stiffness, step.ds, out=proposal.stiffness)
+        if self._regions:
+            proposal.tilts[:] = self._regions.pull_inside(proposal.tilts, proposal.stiffness)
         return clip_into_band(self.ff.records, self._band, stiffness_floor, proposal.tilts,
                               proposal.stiffness, self._violation)
 

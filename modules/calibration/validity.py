@@ -222,6 +222,28 @@ class TiltRegion:
         # Just inside, so a round-off does not leave the point on the wrong side.
         return centre + np.where(scale < 1.0, scale * (1.0 - 1e-9), 1.0) * d
 
+    def within_box(self, box_deg: np.ndarray) -> TiltRegion:
+        """The region cut to a narrower box (e.g. a configured tilt range), centres redone.
+
+        Raises:
+            InvalidInputError: If the box leaves a level's polygon empty.
+        """
+        box = np.array([[max(self.box_deg[a, 0], box_deg[a][0]),
+                         min(self.box_deg[a, 1], box_deg[a][1])] for a in range(2)])
+        if np.array_equal(box, self.box_deg):
+            return self
+        eye = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
+        centres = np.empty_like(self.centre_deg)
+        for i, support in enumerate(self.support_deg):
+            bound = np.r_[support, box[0, 1], box[1, 1], -box[0, 0], -box[1, 0]]
+            centre, radius = chebyshev_centre(np.r_[self.normals, eye], bound)
+            if radius <= 1e-9:
+                raise InvalidInputError("tilt limits", f"the box {box.tolist()} deg leaves no "
+                                        f"tilt of the region at {self.levels_bar[i]:g} bar")
+            centres[i] = centre
+        return TiltRegion(self.levels_bar, self.support_deg, centres, box, self.margin_deg,
+                          self.window_bar)
+
     def to_dict(self) -> dict:
         """JSON-ready dictionary."""
         return {"kind": "support_polygons",
@@ -340,3 +362,52 @@ def region_from_levels(levels: list[RegionLevel], box_deg: np.ndarray, margin_de
                       np.array([lv.support_deg for lv in levels]),
                       np.array([lv.centre_deg for lv in levels]), np.asarray(box_deg, float),
                       float(margin_deg), float(window_bar))
+
+
+class ChainRegions:
+    """The validity regions of a chain's modules, for the resolver (tilts in radians).
+
+    Modules whose model has no region (format version 1) are unconstrained here (their box
+    applies elsewhere).
+
+    Args:
+        regions: One :class:`TiltRegion` or ``None`` per module.
+    """
+
+    def __init__(self, regions: list[TiltRegion | None] | tuple[TiltRegion | None, ...]) -> None:
+        self.regions = tuple(regions)
+        self.active = tuple(k for k, r in enumerate(self.regions) if r is not None)
+
+    def __bool__(self) -> bool:
+        return bool(self.active)
+
+    def excess_deg(self, tilts_rad: np.ndarray, stiffness_bar: np.ndarray) -> np.ndarray:
+        """``(N,)`` how far each module's tilt lies outside its region at its ``P_agr`` [deg].
+
+        ``<= 0`` inside; ``-inf`` for modules without a region; the ``P_agr`` is clamped into
+        the region's level range (the ``P_agr`` range is a limit of its own).
+        """
+        t = np.degrees(np.asarray(tilts_rad, float).reshape(-1, 2))
+        s = np.asarray(stiffness_bar, float).reshape(-1)
+        out = np.full(t.shape[0], -np.inf)
+        for k in self.active:
+            r = self.regions[k]
+            lo, hi = r.p_agr_range_bar
+            out[k] = float(r.excess_deg(t[k, 0], t[k, 1], min(max(s[k], lo), hi)))
+        return out
+
+    def pull_inside(self, tilts_rad: np.ndarray, stiffness_bar: np.ndarray) -> np.ndarray:
+        """Tilts ``(N, 2)`` [rad] moved radially into each module's region at its ``P_agr``.
+
+        Tilts already inside are returned unchanged (bit for bit).
+        """
+        t = np.array(tilts_rad, float).reshape(-1, 2)
+        s = np.asarray(stiffness_bar, float).reshape(-1)
+        for k in self.active:
+            r = self.regions[k]
+            deg = np.degrees(t[k])
+            lo, hi = r.p_agr_range_bar
+            level = min(max(s[k], lo), hi)
+            if r.excess_deg(deg[0], deg[1], level) > 0.0:
+                t[k] = np.radians(r.pull_inside(deg, np.float64(level)))
+        return t

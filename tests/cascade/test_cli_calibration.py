@@ -346,3 +346,93 @@ def test_sweep_module_out_of_range_exits_2(chain_1, tmp_path, capsys):
     assert main(["sweep", "--config", str(chain_1), "--module", "2", "-o",
                  str(tmp_path / "c.csv")]) == 2
     assert "--module must name one of the chain's 1 modules" in capsys.readouterr().err
+
+
+# -- from sweep to chain: three calibrated real modules ---------------------------------------
+
+REPO_ROOT = __import__("pathlib").Path(__file__).resolve().parents[2]
+LAB = "p1_bar,p2_bar,p3_bar,alpha_x_deg,alpha_y_deg,skip"
+
+
+@pytest.fixture(scope="module")
+def calibrated_chain(tmp_path_factory):
+    """examples/chain_calibrated.yaml with its three models calibrated from the lab's clouds.
+
+    The models are written where the YAML expects them (``calibrated/`` beside it), in a temp
+    copy of the example; the clouds are read from the shared folder, never copied.
+    """
+    import shutil
+
+    data = REPO_ROOT.parent / "shared" / "data" / "pneutrunk"
+    if not (data / "data1.xlsx").exists():
+        pytest.skip(f"real PneuTrunk data not found at {data}")
+    tmp = tmp_path_factory.mktemp("calibrated_chain")
+    yaml_path = tmp / "chain_calibrated.yaml"
+    shutil.copy(REPO_ROOT / "examples" / "chain_calibrated.yaml", yaml_path)
+    for k in (1, 2, 3):
+        # A 0.25 deg grid (the documented command uses the paper's 0.05 deg): 25x faster.
+        assert main(["calibrate", str(data / f"data{k}.xlsx"), "--columns", LAB, "-o",
+                     str(tmp / "calibrated" / f"module_{k}.json"), "--grid-step-deg", "0.25",
+                     "--json"]) == 0
+    return yaml_path
+
+
+def test_calibrated_chain_loads_three_different_models(calibrated_chain, capsys):
+    from pneutrunk.cascade.config import load_config
+    from pneutrunk.cascade.model import build_chain
+
+    capsys.readouterr()
+    chain = build_chain(load_config(calibrated_chain))
+    sources = [ff.provenance["source"] for ff in chain.feedforward]
+    assert [s.rsplit("/", 1)[-1] for s in sources] == ["data1.xlsx", "data2.xlsx", "data3.xlsx"]
+    assert all(r is not None for r in chain.tilt_regions)
+    assert not np.array_equal(chain.feedforward[0].coefficients,
+                              chain.feedforward[1].coefficients)
+
+
+def test_resolver_keeps_targets_inside_each_region_on_random_reachable_goals(calibrated_chain):
+    from pneutrunk.cascade.config import load_config
+    from pneutrunk.cascade.goals import PositionGoal
+    from pneutrunk.cascade.model import build_chain
+    from pneutrunk.cascade.resolver.limits import check_targets, sample_feasible_targets
+    from pneutrunk.cascade.resolver.solver import Resolver
+    from pneutrunk.modules.calibration.validity import ChainRegions
+
+    chain = build_chain(load_config(calibrated_chain))
+    resolver = Resolver(chain)
+    regions = ChainRegions(chain.tilt_regions)
+    rng = np.random.default_rng(2026)
+    statuses: dict[str, int] = {}
+    worst_region_deg, worst_pressure = -np.inf, (np.inf, -np.inf)
+    for _ in range(200):
+        tilts, _ = sample_feasible_targets(resolver, rng)
+        goal = PositionGoal(tuple(chain.model.tip_pose(tilts).translation))
+        result = resolver.solve(goal)
+        statuses[result.status] = statuses.get(result.status, 0) + 1
+        check = check_targets(resolver, result.tilts_rad, result.stiffness_bar)
+        assert check.ok(), check
+        excess = regions.excess_deg(result.tilts_rad, result.stiffness_bar)
+        worst_region_deg = max(worst_region_deg, float(excess.max()))
+        p = result.pressures_bar
+        worst_pressure = (min(worst_pressure[0], float(p.min())),
+                          max(worst_pressure[1], float(p.max())))
+        assert np.all(np.isfinite(p)) and p.min() >= -1e-9 and p.max() <= 5.0 + 1e-9
+    print(f"statuses {statuses}, worst region excess {worst_region_deg:.3g} deg, pressures "
+          f"{worst_pressure[0]:.3f}..{worst_pressure[1]:.3f} bar")
+    assert worst_region_deg <= 1e-9
+    # Reachable goals: most are met (the figure is reported, the bound is loose on purpose).
+    assert statuses.get("unreachable", 0) <= 20
+
+
+def test_cascade_resolve_on_the_calibrated_chain(calibrated_chain, capsys):
+    from pneutrunk.cascade.config import load_config
+    from pneutrunk.cascade.model import build_chain
+
+    chain = build_chain(load_config(calibrated_chain))
+    tilts = np.radians([[3.0, -2.0], [-2.0, 4.0], [1.0, 1.0]])
+    x, y, z = chain.model.tip_pose(tilts).translation
+    capsys.readouterr()
+    code = main(["resolve", str(calibrated_chain), "--pose", f"{x:.6f}", f"{y:.6f}",
+                 f"{z:.6f}", "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0 and out["status"] in ("reached", "clamped")
