@@ -148,17 +148,84 @@ def test_signal_keeps_the_log_and_leaves_no_meshcat_server(tmp_path, sig, code,
     assert not _is_running(server), "the meshcat server outlived the interrupted run"
 
 
-def test_api_example_runs_headless(capsys, tmp_path) -> None:
+def _api_example():
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("api_example", ROOT / "examples" /
                                                   "api_example.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
+    return module
+
+
+def test_api_example_runs_headless(capsys, tmp_path) -> None:
+    module = _api_example()
     assert module.main([str(_config(tmp_path, 2)), "--log", str(tmp_path / "api.jsonl")]) == 0
-    lines = [line for line in capsys.readouterr().out.splitlines() if " mm" in line]
+    out = capsys.readouterr().out
+    lines = [line for line in out.splitlines() if " mm" in line]
     assert len(lines) == 4 and all(" reached " in line for line in lines)
+    # Every goal's outcome carries each module's commanded and measured bellows pressures.
+    assert out.count("    module 1: commanded ") == 4 and out.count("    module 2: ") == 4
     assert read_run_log(tmp_path / "api.jsonl").end["reason"] == "completed"
+
+
+def test_api_example_logs_to_a_temporary_folder_by_default(capsys, tmp_path,
+                                                           monkeypatch) -> None:
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    assert _api_example().main([str(_config(tmp_path, 1))]) == 0
+    log = Path(capsys.readouterr().out.strip().splitlines()[-1].removeprefix("run log: "))
+    assert list(work.iterdir()) == [] and log.is_file() and work not in log.parents
+    assert read_run_log(log).end["reason"] == "completed"
+
+
+def test_record_alone_opens_no_live_viewer(capsys, tmp_path) -> None:
+    record = tmp_path / "demo.html"
+    code = main(["demo", "--config", str(_config(tmp_path, 1)), "--record", str(record)])
+    out = capsys.readouterr().out
+    assert code == 0 and "MeshCat: http" not in out and "keeps showing" not in out
+    assert f"recorded animation: {record}" in out and "MeshCat.Viewer" in record.read_text()
+
+
+def _meshcat_children(pid: int) -> list[int]:
+    return [c for c in _children(pid) if b"meshcat" in Path(f"/proc/{c}/cmdline").read_bytes()]
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="reads /proc")
+def test_viewer_stays_after_the_goals_until_ctrl_c(tmp_path) -> None:
+    import urllib.request
+
+    proc = subprocess.Popen([sys.executable, "-m", "cascade", "demo", "--config",
+                             str(_config(tmp_path, 1))], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        lines = []
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline:   # the demo runs on the wall clock
+            line = proc.stdout.readline()
+            assert line or proc.poll() is None, proc.stderr.read()
+            lines.append(line)
+            if "keeps showing the final scene" in line:
+                break
+        url = next(x.split()[-1] for x in lines if x.startswith("MeshCat: http"))
+        servers = _meshcat_children(proc.pid)
+        time.sleep(3.0)   # goals done, the process stays and the page is served
+        assert proc.poll() is None and servers
+        with urllib.request.urlopen(url, timeout=10) as page:
+            assert page.status == 200
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130
+    assert "Ctrl-C" in lines[-1] and url in lines[-1] and any("status" in x for x in lines)
+    deadline = time.monotonic() + 5
+    while any(_is_running(s) for s in servers) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not any(_is_running(s) for s in servers), "the meshcat server outlived Ctrl-C"
 
 
 def test_run_unreachable_pose_exits_1(capsys, tmp_path) -> None:
