@@ -187,6 +187,7 @@ class _Sequence:
                  stiffness_bar: np.ndarray) -> None:
         self.resolver = resolver
         self.spec = spec
+        self.data = resolver.chain.model.model.createData()   # for the Jacobians
         self.tilts_rad = np.array(tilts_rad, dtype=float)
         self.stiffness_bar = np.array(stiffness_bar, dtype=float)
 
@@ -200,15 +201,13 @@ class _Sequence:
         return result
 
 
-def _tilt_rate_per_parameter(resolver: Resolver, segment: Segment, s: float,
+def _tilt_rate_per_parameter(sequence: _Sequence, segment: Segment, s: float,
                              result) -> np.ndarray:  # noqa: ANN001 - a ResolverResult
     """``|dq_k/ds|`` of every module at the resolved sample ``result`` [rad/m or rad]."""
-    chain = resolver.chain
-    model = chain.model.model
-    data = model.createData()
+    chain = sequence.resolver.chain
     q = chain.model.tilts_to_q(result.tilts_rad)
     frame = chain.frame_id(segment.template.frame)
-    jac = pin.computeFrameJacobian(model, data, q, frame,
+    jac = pin.computeFrameJacobian(chain.model.model, sequence.data, q, frame,
                                    pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
     jac = jac[:, chain.model.tilt_q_index.reshape(-1)]
     rows = [jac[:3]]
@@ -266,7 +265,7 @@ def _jacobian_check(resolver: Resolver, segments: Sequence[Segment],
                 if not _followable(result, sequence.spec):
                     reachable = False   # the resolved check below reports it, timed
                     break
-                worst = np.maximum(worst, _tilt_rate_per_parameter(resolver, segment,
+                worst = np.maximum(worst, _tilt_rate_per_parameter(sequence, segment,
                                                                    float(s), result))
         out.append(worst)
     return out

@@ -7,6 +7,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from pneutrunk.cascade.config import ChainConfig
@@ -122,3 +123,30 @@ def test_after_the_approach_the_path_starts_where_the_chain_is(resolver: Resolve
     again = plan(first.spec, resolver, first.start_tilts_rad, np.full(3, 9.0), PERIOD_S)
     assert first.approach is not None and again.approach is None and again.feasible
     assert again.duration_s == pytest.approx(first.duration_s, rel=1e-6)
+
+
+@pytest.mark.parametrize("kind", ["pose", "axis"])
+def test_pose_and_axis_paths_turn_the_tool_within_the_tilt_rate(resolver: Resolver,
+                                                               kind: str) -> None:
+    model = resolver.chain.model
+    a = model.tip_pose(np.radians([[3.0, -2.0], [-1.5, 2.5], [2.0, 1.0]]))
+    b = model.tip_pose(np.radians([[-2.0, 3.0], [2.5, -1.0], [1.0, -2.0]]))
+
+    def waypoint(pose, line):
+        if kind == "pose":
+            return Waypoint(tuple(pose.translation), "pose", rotation=pose.rotation, line=line)
+        return Waypoint(tuple(pose.translation), "axis", axis=tuple(pose.rotation[:, 2]),
+                        line=line)
+
+    spec = PathSpec((waypoint(b, 2),), start=waypoint(a, 1), origin="world",
+                    limits=MotionLimits(tilt_rate_rad_s=math.radians(5.0)))
+    planned = _plan(resolver, spec)
+    assert planned.feasible
+    tilt_rate, _ = _resolved_rates(planned)
+    assert tilt_rate.max() <= math.radians(5.0) * (1 + RATE_TOLERANCE)
+    end = model.tip_pose(planned.samples.tilts_rad[-1])
+    if kind == "pose":
+        assert np.linalg.norm(pin.log3(end.rotation.T @ b.rotation)) < math.radians(0.1)
+    else:
+        assert np.degrees(np.arccos(np.clip(end.rotation[:, 2] @ b.rotation[:, 2], -1, 1))) < 0.1
+    assert np.linalg.norm(end.translation - b.translation) < 1e-4
