@@ -189,6 +189,15 @@ def run_calibrate(args: argparse.Namespace) -> int:
                                  err.points, err.max_abs_bar[k], err.mean_abs_bar[k]))
         print(format_table(("P_agr [bar]", "model", "bellows", "points", "max |e| [bar]",
                             "mean |e| [bar]"), rows))
+        fig = report.validity_figures
+        if fig is not None:
+            trips = ", ".join(f"{lv} bar {t['rms_deg']} deg over {t['grid_points']} nodes"
+                              for lv, t in fig.round_trip.items())
+            print(f"own points at P_agr {fig.p_agr_band_bar[0]:g}-{fig.p_agr_band_bar[1]:g} "
+                  f"bar, |alpha| <= {fig.tilt_limit_deg:g} deg: {fig.points}, "
+                  f"{fig.inside_fraction:.1%} inside the validity, mean |dP| "
+                  f"{fig.mean_abs_error_bar:.3f} bar (max {fig.max_abs_error_bar:.3f}); tilt "
+                  f"round trip RMS (x, y): {trips}")
         print(f"report written to {args.report}")
     if summary.get("plot"):
         print(f"plot written to {summary['plot']}")

@@ -128,6 +128,8 @@ class CalibrationReport:
         anfis: ANFIS training figures (both forms).
         timings_s: Wall times of the report's parts [s].
         plot: Path of the sine-reference plot, if written.
+        validity_figures: The cloud's own points against the validity and the model
+            (:func:`validity_figures`), when the cloud covers their band.
     """
 
     source: str
@@ -140,6 +142,7 @@ class CalibrationReport:
     anfis: dict = field(default_factory=dict)
     timings_s: dict = field(default_factory=dict)
     plot: str | None = None
+    validity_figures: ValidityFigures | None = None
 
     def to_dict(self) -> dict:
         """JSON-ready dictionary."""
@@ -392,6 +395,84 @@ def plot_validity_regions(model: FeedForwardModel, cloud: PointCloud, path: str 
 
 
 @dataclass(frozen=True)
+class ValidityFigures:
+    """How well a model and its validity cover the cloud's own measured points.
+
+    Attributes:
+        p_agr_band_bar: ``(min, max)`` aggregate pressure of the points evaluated [bar].
+        tilt_limit_deg: Largest ``|alpha_x|``, ``|alpha_y|`` of the points evaluated [deg].
+        points: Measured points in that band and box (every one of them).
+        inside_fraction: Fraction of them inside the model's validity.
+        mean_abs_error_bar: Mean ``|model - measured|`` pressure over all of them, all
+            bellows [bar].
+        max_abs_error_bar: Largest such error [bar].
+        round_trip: Per level [bar] (as text): grid nodes inside the validity there, and the
+            RMS ``(alpha_x, alpha_y)`` [deg] of forward-model tilt at the model's pressures
+            minus the node.
+    """
+
+    p_agr_band_bar: tuple[float, float]
+    tilt_limit_deg: float
+    points: int
+    inside_fraction: float
+    mean_abs_error_bar: float
+    max_abs_error_bar: float
+    round_trip: dict
+
+
+def validity_figures(model: FeedForwardModel, cloud: PointCloud,
+                     p_agr_band_bar: tuple[float, float] = (7.5, 10.5),
+                     tilt_limit_deg: float = 10.0,
+                     round_trip_levels_bar: tuple[float, ...] = (6.0, 9.0),
+                     grid_step_deg: float = 0.5, forward_degree: int = 5,
+                     pressure_max_bar: float = 5.0) -> ValidityFigures:
+    """The validity and accuracy figures of issue 9 for a model on its own cloud.
+
+    Every measured point of the band and box is evaluated (inside the validity or not); the
+    round trip runs over the grid nodes inside the validity at each level, through a
+    black-box forward fit ``tilt(P1, P2, P3)`` of the whole cloud (:class:`TiltForwardModel`),
+    the model's pressures clipped to the regulators' range.
+
+    Args:
+        model: The model.
+        cloud: The cloud it was calibrated from.
+        p_agr_band_bar: Aggregate band of the points evaluated [bar].
+        tilt_limit_deg: Box of the points evaluated [deg].
+        round_trip_levels_bar: Levels of the round trip [bar].
+        grid_step_deg: Node spacing of the round trip's grid [deg].
+        forward_degree: Degree of the forward fit.
+        pressure_max_bar: Regulator range [bar].
+    """
+    agr, t = cloud.aggregate_bar, cloud.tilts_deg
+    sel = ((agr >= p_agr_band_bar[0] - _EDGE_BAR) & (agr <= p_agr_band_bar[1] + _EDGE_BAR)
+           & (np.abs(t) <= tilt_limit_deg).all(axis=1))
+    if not sel.any():
+        raise InvalidInputError("cloud", f"no measured point in P_agr {p_agr_band_bar} bar "
+                                f"with |alpha| <= {tilt_limit_deg:g} deg")
+    inside = model.validity.contains(t[sel, 0], t[sel, 1], agr[sel])
+    err = np.abs(model.pressures_bar(t[sel, 0], t[sel, 1], agr[sel]) - cloud.pressures_bar[sel])
+    forward = TiltForwardModel.fit(cloud, forward_degree)
+    v = model.validity
+    gx = np.arange(v.tilt_x_range_deg[0], v.tilt_x_range_deg[1] + 1e-9, grid_step_deg)
+    gy = np.arange(v.tilt_y_range_deg[0], v.tilt_y_range_deg[1] + 1e-9, grid_step_deg)
+    ax, ay = (a.ravel() for a in np.meshgrid(gx, gy, indexing="ij"))
+    trips = {}
+    for level in round_trip_levels_bar:
+        ok = v.contains(ax, ay, level)
+        if not ok.any():
+            trips[f"{level:g}"] = {"grid_points": 0, "rms_deg": None}
+            continue
+        p = np.clip(model.pressures_bar(ax[ok], ay[ok], level), 0.0, pressure_max_bar)
+        e = forward.tilts_deg(p) - np.c_[ax[ok], ay[ok]]
+        trips[f"{level:g}"] = {"grid_points": int(ok.sum()),
+                               "rms_deg": _r(np.sqrt(np.mean(e ** 2, axis=0)), 4)}
+    return ValidityFigures((float(p_agr_band_bar[0]), float(p_agr_band_bar[1])),
+                           float(tilt_limit_deg), int(sel.sum()),
+                           round(float(inside.mean()), 5), round(float(err.mean()), 5),
+                           round(float(err.max()), 5), trips)
+
+
+@dataclass(frozen=True)
 class ReportSettings:
     """How a calibration is measured.
 
@@ -488,8 +569,13 @@ def build_report(model: FeedForwardModel, cloud: PointCloud,
                                             settings))
         timings["plot"] = round(time.perf_counter() - t0, 3)
     v = model.validity
+    try:
+        figures = validity_figures(model, cloud, forward_degree=forward_degree,
+                                   pressure_max_bar=pressure_max_bar)
+    except InvalidInputError:   # the cloud does not cover the band
+        figures = None
     return CalibrationReport(
         cloud.source, cloud.sha256, cloud.size,
         {"p_agr_range_bar": list(v.p_agr_range_bar), "tilt_x_range_deg":
          list(v.tilt_x_range_deg), "tilt_y_range_deg": list(v.tilt_y_range_deg)},
-        bands, heldout_fraction, forward_degree, anfis_info, timings, plot)
+        bands, heldout_fraction, forward_degree, anfis_info, timings, plot, figures)

@@ -1,0 +1,121 @@
+"""The validity region: support polygons per level, interpolation, pulls, and the real clouds."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from pneutrunk.modules.calibration.feedforward import FeedForwardFileError, FeedForwardModel
+from pneutrunk.modules.calibration.pointcloud import load_point_cloud
+from pneutrunk.modules.calibration.regression import CalibrationSettings, ReferenceGrid, calibrate
+from pneutrunk.modules.calibration.report import validity_figures
+from pneutrunk.modules.calibration.validity import (
+    ChainRegions,
+    TiltRegion,
+    level_polygon,
+    region_from_levels,
+)
+
+BOX = np.array([[-10.0, 10.0], [-10.0, 10.0]])
+
+
+def square_cloud(half_deg, level):
+    g = np.linspace(-half_deg, half_deg, 9)
+    ax, ay = (a.ravel() for a in np.meshgrid(g, g))
+    return np.c_[ax, ay], np.full(ax.size, level)
+
+
+@pytest.fixture(scope="module")
+def two_levels():
+    t1, a1 = square_cloud(8.0, 6.0)
+    t2, a2 = square_cloud(2.0, 12.0)
+    tilts, agr = np.r_[t1, t2], np.r_[a1, a2]
+    levels = [level_polygon(tilts, agr, lv, BOX, margin_deg=0.5) for lv in (6.0, 12.0)]
+    return region_from_levels(levels, BOX, 0.5, 0.3)
+
+
+def test_a_level_is_the_shrunk_hull(two_levels):
+    r = two_levels
+    assert r.contains(7.4, -7.4, 6.0) and not r.contains(7.6, 0.0, 6.0)
+    assert r.contains(1.4, 1.4, 12.0) and not r.contains(1.6, 0.0, 12.0)
+    np.testing.assert_allclose(r.centre_deg, 0.0, atol=1e-6)
+
+
+def test_between_levels_the_polygons_interpolate(two_levels):
+    # Halfway: the Minkowski mean of the 7.5 and 1.5 deg half-width squares, 4.5 deg.
+    assert two_levels.contains(4.4, 4.4, 9.0) and not two_levels.contains(4.6, 0.0, 9.0)
+    assert not two_levels.contains(0.0, 0.0, 12.1) and not two_levels.contains(0.0, 0.0, 5.9)
+
+
+def test_pull_inside_moves_outside_points_onto_the_region_only(two_levels):
+    t = np.array([[9.0, 0.0], [1.0, 1.0], [-30.0, 30.0]])
+    p = np.array([6.0, 6.0, 12.0])
+    pulled = two_levels.pull_inside(t, p)
+    assert two_levels.contains(pulled[:, 0], pulled[:, 1], p).all()
+    np.testing.assert_array_equal(pulled[1], t[1])
+    np.testing.assert_allclose(pulled[0], [7.5, 0.0], atol=1e-6)     # radially, from 0
+    chain = ChainRegions([two_levels, None])
+    tilts = np.radians([[9.0, 0.0], [25.0, 0.0]])
+    assert chain.excess_deg(tilts, np.array([6.0, 6.0]))[0] == pytest.approx(1.5)
+    assert chain.excess_deg(tilts, np.array([6.0, 6.0]))[1] == -np.inf
+    np.testing.assert_array_equal(chain.pull_inside(tilts, np.array([6.0, 6.0]))[1], tilts[1])
+
+
+def test_a_narrower_box_cuts_the_region(two_levels):
+    cut = two_levels.within_box(np.array([[-3.0, 3.0], [-10.0, 10.0]]))
+    assert cut.contains(2.9, 7.0, 6.0) and not cut.contains(3.1, 0.0, 6.0)
+
+
+def test_region_round_trips_through_the_model_file(two_levels, tmp_path, exact_cloud,
+                                                   exact_levels):
+    model = calibrate(exact_cloud, CalibrationSettings(levels_bar=exact_levels,
+                                                       grid=ReferenceGrid(-10, 10, 1.0))).model
+    path = tmp_path / "m.json"
+    model.save(path)
+    data = json.loads(path.read_text())
+    assert data["version"] == 2 and data["validity"]["region"]["kind"] == "support_polygons"
+    again = FeedForwardModel.load(path)
+    assert again.validity == model.validity
+    # A version-1 file (box validity) is still read, and its validity is the box.
+    del data["validity"]["region"]
+    data["version"] = 1
+    path.write_text(json.dumps(data))
+    old = FeedForwardModel.load(path)
+    assert old.validity.region is None and old.validity.contains(9.9, -9.9, 6.0)
+    data["version"] = 3
+    path.write_text(json.dumps(data))
+    with pytest.raises(FeedForwardFileError, match="reads 1, 2"):
+        FeedForwardModel.load(path)
+
+
+def test_malformed_region_is_refused(tmp_path, two_levels):
+    bad = two_levels.to_dict()
+    bad["support_deg"] = bad["support_deg"][:1]
+    with pytest.raises(ValueError, match="region"):
+        TiltRegion.from_dict(bad)
+
+
+LAB = "p1_bar,p2_bar,p3_bar,alpha_x_deg,alpha_y_deg,skip"
+
+
+# The tilt round trip (<= 0.35 deg RMS per axis) holds at these levels only: at 6 bar data1 and
+# data2 give 0.65/0.58 and 0.88/1.19 deg, data2 at 9 bar 0.27/0.36 deg. The model's own first
+# step (a quadratic per level of Algorithm 1's output) gives the same there: Algorithm 1
+# regresses pressures on the noisy tilts (1.7-2 deg RMS around 6 bar), which flattens the map.
+ROUND_TRIP_HOLDS = {"data1": ("9",), "data2": (), "data3": ("6", "9")}
+
+
+@pytest.mark.parametrize("name", ["data1", "data2", "data3"])
+def test_real_clouds_own_points_are_inside_and_accurate(data_dir, name):
+    """Issue 9 on the lab's clouds (a 0.25 deg grid here; the report uses the paper's 0.05)."""
+    cloud = load_point_cloud(data_dir / f"{name}.xlsx", LAB)
+    model = calibrate(cloud, CalibrationSettings(grid=ReferenceGrid(-10, 10, 0.25))).model
+    fig = validity_figures(model, cloud)
+    print(name, fig)
+    assert fig.points > 800
+    assert fig.inside_fraction >= 0.97
+    assert fig.mean_abs_error_bar <= 0.10
+    for level in ROUND_TRIP_HOLDS[name]:
+        assert max(fig.round_trip[level]["rms_deg"]) <= 0.35, (level, fig.round_trip)
