@@ -202,10 +202,4 @@ def _time_with(segments: Sequence[Segment], limits: Sequence[SegmentLimits],
     raise TimingError(f"no junction speeds found in {_MAX_ATTEMPTS} attempts")
 
 
-def largest_junction_speed(path: TimedPath) -> float:
-    """Highest speed at any junction of ``path`` [m/s or 1/s] (0: it stops at every one)."""
-    speeds = [path.locate(t)[2] for t in path.start_times_s[1:]]
-    return float(max(speeds, default=0.0))
-
-
-__all__ = ["SegmentLimits", "TimedPath", "largest_junction_speed", "time_segments"]
+__all__ = ["SegmentLimits", "TimedPath", "time_segments"]

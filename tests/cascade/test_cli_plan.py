@@ -71,6 +71,22 @@ def test_run_refuses_before_any_command_is_written(capsys, too_far, tmp_path) ->
     assert recorded.events[0]["waypoint_index"] == 1
 
 
+def test_run_follows_a_feasible_path_and_reports_its_tracking(capsys, tmp_path) -> None:
+    log = tmp_path / "run.jsonl"
+    circle = REPO / "examples" / "paths" / "circle_30mm.yaml"
+    code, out, _ = run(capsys, "run", "default", "--path", str(circle), "--log", str(log),
+                       "--json")
+    report = json.loads(out)
+    assert code == 0 and report["status"] == "followed" and report["settled"]
+    assert report["duration_s"] == pytest.approx(report["plan"]["duration_s"])
+    assert 0.0 < report["tracking_rms_mm"] <= report["tracking_max_mm"]
+    assert report["final_position_err_mm"] <= 2.0 and report["faults"] == []
+    recorded = read_run_log(log)
+    kinds = [e["type"] for e in recorded.events]
+    assert kinds == ["goal_start", "goal_end", "path_start", "path_end", "end"]   # approach
+    assert recorded.end["reason"] == "completed" and recorded.time_s.size > 900
+
+
 @pytest.mark.parametrize(("argv", "message"), [
     (("run", "default"), "exactly one of --pose and --path"),
     (("run", "default", "--pose", "0", "0", "0.45", "--path", "x.yaml"), "exactly one"),
