@@ -7,7 +7,14 @@ import os
 import numpy as np
 import pytest
 
-from pneutrunk.cascade.viewer import ChainViewer, ViewerError, pressure_colour, span_transform
+from pneutrunk.cascade.viewer import (
+    STATUS_COLOURS,
+    TRAIL_PIECE_FRAMES,
+    ChainViewer,
+    ViewerError,
+    pressure_colour,
+    span_transform,
+)
 from pneutrunk.modules.kinematics import ModuleGeometry
 from pneutrunk.modules.physics.multibody import ChainModel
 from pneutrunk.modules.profile.parameters import PNEUTRUNK
@@ -109,3 +116,84 @@ def test_second_viewer_reports_the_port_it_actually_bound(chain: ChainModel,
         for url in (viewer.url, second.url):
             with urllib.request.urlopen(url, timeout=10) as page:
                 assert page.status == 200 and b"meshcat" in page.read().lower()
+
+
+def scene_commands(viewer: ChainViewer) -> list[dict]:
+    """The commands the server replays to a new page (and writes into static HTML), in order."""
+    import base64
+    import re
+
+    import umsgpack
+
+    html = viewer.vis.static_html()
+    blobs = re.findall(r'fetch\("data:application/octet-binary;base64,([^"]+)"\)', html)
+    return [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]
+
+
+def _texts(commands: list[dict]) -> dict[str, str]:
+    """Path -> text of every object drawn with meshcat's text texture."""
+    out = {}
+    for c in commands:
+        if c["type"] == "set_object":
+            for texture in c["object"].get("textures", []):
+                if texture.get("type") == "_text":
+                    out[c["path"]] = texture["text"]
+    return out
+
+
+def test_scene_has_a_legend_numbers_a_status_label_and_a_coloured_goal(chain) -> None:
+    with ChainViewer(chain) as v:
+        v.set_goal(chain.tip_pose(np.zeros((2, 2))), label="home", status="moving")
+        v.set_goal(chain.tip_pose(np.zeros((2, 2))), label="home", status="unreachable")
+        commands = scene_commands(v)
+    texts = _texts(commands)
+    assert texts["/meshcat/chain/m1/plate/number"] == "1"
+    assert texts["/meshcat/chain/m2/plate/number"] == "2"
+    assert texts["/meshcat/labels/n0"] == "home: moving"
+    assert texts["/meshcat/labels/n1"] == "home: unreachable"
+    props = [(c["path"], c["property"], c["value"]) for c in commands
+             if c["type"] == "set_property"]
+    assert ("/meshcat/labels/n0", "visible", False) in props       # replaced by n1
+    colour = [v for p, k, v in props if p == "/meshcat/goal/ball" and k == "color"][-1]
+    want = [((STATUS_COLOURS["unreachable"] >> s) & 0xFF) / 255 for s in (16, 8, 0)]
+    np.testing.assert_allclose(colour[:3], want)
+    legend = next(c for c in commands if c["type"] == "set_object"
+                  and c["path"] == "/meshcat/legend")
+    assert legend["object"]["images"][0]["url"].startswith("data:image/png;base64,")
+
+
+def test_camera_frames_the_chain_and_the_grid_is_under_the_base(chain) -> None:
+    with ChainViewer(chain) as v:
+        commands = scene_commands(v)
+        height = v.chain_height_m
+    transforms = {c["path"]: np.array(c["matrix"]).reshape(4, 4).T for c in commands
+                  if c["type"] == "set_transform"}
+    # The scene is lowered by half the chain's height: the camera looks at its middle.
+    assert transforms["/meshcat"][2, 3] == pytest.approx(-0.5 * height)
+    grid_z = transforms["/Grid"][2, 3] - transforms["/meshcat"][2, 3]
+    assert grid_z == pytest.approx(-PNEUTRUNK.plate_thickness_m)   # under the base plate
+    camera = next(c["value"] for c in commands if c["type"] == "set_property"
+                  and c["path"] == "/Cameras/default/rotated/<object>")
+    assert 0.8 * height < np.linalg.norm(camera) < 3.0 * height
+
+
+def test_recording_binds_colours_to_meshes_and_is_replayed_last(chain, tmp_path) -> None:
+    with ChainViewer(chain, record=True) as v:
+        for k in range(3 * TRAIL_PIECE_FRAMES + 1):
+            v.update(np.radians(np.full((2, 2), 0.5 * k)), np.full((2, 3), 0.3 * k))
+        v.save_html(tmp_path / "rec.html")
+        commands = scene_commands(v)
+        pieces = v.trail_pieces
+    assert commands[-1]["type"] == "set_animation"  # after every object it animates
+    tracks = {(a["path"], t["name"]) for a in commands[-1]["animations"]
+              for t in a["clip"]["tracks"]}
+    colour_paths = {p for p, name in tracks if name == ".material.color"}
+    assert colour_paths == {f"/meshcat/chain/m{k}/bellows{i}/<object>"
+                            for k in (1, 2) for i in (1, 2, 3)}
+    # The trail grows: a piece every TRAIL_PIECE_FRAMES frames, each hidden until its frame.
+    assert pieces == 3
+    for j in range(pieces):
+        keys = next(t["keys"] for a in commands[-1]["animations"] for t in a["clip"]["tracks"]
+                    if a["path"] == f"/meshcat/trail/p{j}" and t["name"] == ".visible")
+        assert [k["value"] for k in keys] == [False, True]
+        assert keys[1]["time"] == 1 + TRAIL_PIECE_FRAMES * (j + 1)  # frame 0: the start

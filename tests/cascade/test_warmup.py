@@ -58,3 +58,17 @@ def test_listener_is_removed_on_exit(monkeypatch) -> None:
     w.stop()  # twice is harmless
     _fresh_kernel()(1.0)
     assert stream.getvalue() == ""
+
+
+def test_every_cli_command_announces_a_first_run_compile(monkeypatch, capsys) -> None:
+    """main() wraps every command: a command that compiles a kernel says so on stderr."""
+    from pneutrunk.cascade import cli
+
+    monkeypatch.setattr(warmup, "PROJECT_PACKAGE", __name__)
+    kernel = _fresh_kernel()
+    parser = cli.build_parser()
+    # `cascade fk` runs a kernel that is not in Numba's cache (a first run).
+    parser.subcommands["fk"].set_defaults(func=lambda args: int(kernel(1.0) != 2.0))
+    monkeypatch.setattr(cli, "build_parser", lambda: parser)
+    assert cli.main(["fk", "default", "--tilts-deg", "0", "0"]) == 0
+    assert capsys.readouterr().err == f"cascade fk: {compile_notice()}\n"
