@@ -41,6 +41,7 @@ Example::
 
 from __future__ import annotations
 
+import concurrent.futures
 import dataclasses
 import importlib.metadata
 import math
@@ -57,11 +58,10 @@ from pneutrunk.cascade.config import ChainConfig
 from pneutrunk.cascade.errors import CascadeError
 from pneutrunk.cascade.goals import AxisGoal, Goal, PoseGoal, PositionGoal
 from pneutrunk.cascade.model import build_chain
-from pneutrunk.cascade.runtime.load_compensation import (
-    CompensatedFeedForward,
-    LoadCompensation,
-    integral_gain_scale,
-    stability_stiffness_bar,
+from pneutrunk.cascade.runtime.adapters import (
+    HardwareAdapters,
+    build_hardware_adapters,
+    uses_twin,
 )
 from pneutrunk.cascade.runtime.fault_policy import (
     ChainFault,
@@ -71,10 +71,11 @@ from pneutrunk.cascade.runtime.fault_policy import (
     latch_overrun,
     policy_states,
 )
-from pneutrunk.cascade.runtime.adapters import (
-    HardwareAdapters,
-    build_hardware_adapters,
-    uses_twin,
+from pneutrunk.cascade.runtime.load_compensation import (
+    CompensatedFeedForward,
+    LoadCompensation,
+    integral_gain_scale,
+    stability_stiffness_bar,
 )
 from pneutrunk.cascade.runtime.run_log import RunLogWriter
 from pneutrunk.cascade.runtime.task_resolver import TaskRequest, TaskResolver
@@ -509,8 +510,7 @@ class Chain:
             The resolver result of the goal itself.
         """
         goal = self._with_stable_stiffness(goal)
-        result = self.resolver.solve(goal, initial_tilts_rad=self.reference_tilts_rad,
-                                     initial_stiffness_bar=self.stiffness_target_bar)
+        result = self._solve_goal(goal)
         tilts, _ = _targets(result)
         if motion_time_s is None:
             largest = float(np.degrees(np.max(np.abs(tilts - self.reference_tilts_rad))))
@@ -522,6 +522,28 @@ class Chain:
         self._motion = (self.path_planner(start, goal, float(motion_time_s)), self.time_s)
         self.last_result = result
         return result
+
+    def _solve_goal(self, goal: Goal):
+        """The resolver's result of ``goal`` from the current references.
+
+        On hardware the loop keeps cycling (holding the current references) while the goal
+        is solved in another thread: a solve takes 5-70 ms here, several times that on a
+        loaded machine, and a loop that stops for longer than the watchdog timeout (0.1 s)
+        faults every module. The twin waits for the loop, so there it is solved in line, as
+        it is while a motion is followed (the task loop's resolver is busy then).
+        """
+        def solve():
+            return self.resolver.solve(goal, initial_tilts_rad=self.reference_tilts_rad.copy(),
+                                       initial_stiffness_bar=self.stiffness_target_bar.copy())
+
+        if self.sim is not None or not self._started or self._motion is not None or (
+                self.task_resolver is not None and self.task_resolver.busy):
+            return solve()
+        with concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="goal") as pool:
+            future = pool.submit(solve)
+            while not future.done():
+                self.step()
+            return future.result()
 
     def _with_stable_stiffness(self, goal: Goal) -> Goal:
         """The goal with each module's ``P_agr`` request raised to its stability minimum."""
