@@ -57,7 +57,9 @@ def register(subparsers: Subcommands) -> None:
     parser.add_argument("--nan-after-s", type=float, help="readings become NaN then [s]")
     parser.add_argument("--reject-writes-after-s", type=float,
                         help="setpoint writes are refused from then on [s]")
-    parser.add_argument("--exit-after-s", type=float, help="stop serving and exit then [s]")
+    parser.add_argument("--exit-after-s", type=float,
+                        help="stop serving and exit then [s] (every fault time counts from "
+                             "the first setpoint the PLC receives)")
     parser.add_argument("--seed", type=int, default=0, help="seed of noise and drops")
     parser.set_defaults(func=run_plc_sim_command)
 

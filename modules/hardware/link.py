@@ -13,7 +13,10 @@ Batching rule (no call from the run loop is needed to mark a cycle):
 - a write is kept until the slot with the highest index has written (the run loop writes base
   to tip), or until the next cycle's first read, then every pending setpoint goes in one
   exchange;
-- a fault's safe state (:meth:`LinkModuleAdapter.on_error`) is sent at once, not batched.
+- a fault's safe state (:meth:`LinkModuleAdapter.on_error`) is sent at once, not batched;
+- while the PLC refuses (or loses) the setpoints, every read is no answer too
+  (:attr:`ChainLink.write_error`): a link that cannot command is not a working link, so the
+  safety layer's watchdog trips instead of the run going on with commands nobody applies.
 
 The protocol (OPC UA, UDP) implements :meth:`ChainLink.exchange_read`,
 :meth:`ChainLink.exchange_write`, :meth:`ChainLink.open` and :meth:`ChainLink.close`.
@@ -77,6 +80,8 @@ class ChainLink(ABC):
         self._writers: set[int] = set()
         self._users = 0
         self._open = False
+        #: Why the last Write failed (``None`` after a good one); set by the protocol too.
+        self.write_error: CommunicationError | None = None
 
     # -- protocol hooks --------------------------------------------------------------------------
     @abstractmethod
@@ -144,6 +149,7 @@ class ChainLink(ABC):
             self._snapshot = None
             self._consumed[:] = True
             self._pending_mask[:] = False
+            self.write_error = None
             self.open()
             self._open = True
 
@@ -152,10 +158,16 @@ class ChainLink(ABC):
         with self._lock:
             self._require_open()
             if self._snapshot is None or self._consumed[slot]:
-                self._flush()
+                try:
+                    self._flush()
+                except CommunicationError:
+                    pass   # recorded in write_error, reported below
                 self._snapshot = self.exchange_read()
                 self._consumed[:] = False
             self._consumed[slot] = True
+            if self.write_error is not None:
+                raise CommunicationError(self.name, f"setpoints not accepted: "
+                                                    f"{self.write_error}")
             s = self._snapshot
             return ModuleReading(s.time_s, s.tilts_rad[slot].copy(), s.pressures_bar[slot].copy())
 
@@ -181,7 +193,11 @@ class ChainLink(ABC):
             return
         mask = self._pending_mask.copy()
         self._pending_mask[:] = False
-        self.exchange_write(self._pending.copy(), mask)
+        try:
+            self.exchange_write(self._pending.copy(), mask)
+        except CommunicationError as exc:
+            self.write_error = exc
+            raise
 
     def _require_open(self) -> None:
         if not self._open:

@@ -249,10 +249,7 @@ class OpcUaLink(ChainLink):
         if self._reconnecting is not None:
             self._reconnecting.cancel()
             self._reconnecting = None
-        try:
-            self._check_pending_write()   # let the last setpoints (a safe state) arrive
-        except CommunicationError:
-            pass
+        self._check_pending_write()   # let the last setpoints (a safe state) arrive
         session, self._session = self._session, None
         if session is not None:
             try:
@@ -294,8 +291,9 @@ class OpcUaLink(ChainLink):
         """One Write of the setpoints of the masked slots, not waited for.
 
         The PLC applies a setpoint at its next task cycle anyway, so the loop does not wait
-        for the Write's answer: it is checked at the next exchange (a refused write raises
-        there, one cycle later), which takes one round trip off every cycle.
+        for the Write's answer: it is checked at the next exchange (a refused write makes
+        that cycle's reads no answer, see :attr:`write_error`), which takes one round trip
+        off every cycle.
         """
         from asyncua import ua
 
@@ -313,7 +311,7 @@ class OpcUaLink(ChainLink):
         self._pending_write = (future, nodes)
 
     def _check_pending_write(self) -> None:
-        """Raise if the previous Write failed or was refused (waits for it if still open)."""
+        """Record in :attr:`write_error` how the previous Write ended (waits if still open)."""
         pending, self._pending_write = self._pending_write, None
         if pending is None:
             return
@@ -323,10 +321,15 @@ class OpcUaLink(ChainLink):
         except Exception as exc:   # noqa: BLE001 - asyncua raises many kinds on a lost link
             future.cancel()
             self._dropped(exc)
-            raise CommunicationError(self.name, f"write failed: {_describe(exc)}") from exc
+            self.write_error = CommunicationError(self.name,
+                                                  f"write failed: {_describe(exc)}")
+            return
         for node, status in zip(nodes, results, strict=True):
             if not status.is_good():
-                raise OpcUaWriteRejectedError(self.name, status.name, str(node.nodeid))
+                self.write_error = OpcUaWriteRejectedError(self.name, status.name,
+                                                           str(node.nodeid))
+                return
+        self.write_error = None
 
     # -- connection --------------------------------------------------------------------------
     def _live_session(self) -> _Session:
@@ -360,6 +363,7 @@ class OpcUaLink(ChainLink):
                 await asyncio.sleep(self.settings.reconnect_interval_s)
                 continue
             self._session = session
+            self.write_error = None
             self.reconnects += 1
 
     def _connect_blocking(self) -> _Session:

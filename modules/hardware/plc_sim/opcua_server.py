@@ -170,6 +170,17 @@ async def serve_opcua(twin: PlcTwin, settings: OpcUaServerSettings,
 
     cmd = [await variable(nodes.expand(nodes.pressure_cmd_bar, k, b), 0.0,
                           ua.VariantType.Float, True) for k in range(slots) for b in range(3)]
+    # Written setpoints land in the PLC's input image (the task reads it every cycle).
+    commands = np.zeros(3 * slots)
+
+    def command_setter(index: int):
+        def setter(nodedata, attr, datavalue) -> None:
+            commands[index] = float(datavalue.Value.Value)
+            twin.mark_commanded()
+        return setter
+
+    for i, node_id in enumerate(cmd):
+        server.set_attribute_value_setter(node_id, command_setter(i))
     readback = [await variable(nodes.expand(nodes.pressure_bar, k, b), 0.0,
                                ua.VariantType.Float) for k in range(slots) for b in range(3)]
     tilt_x = [await variable(nodes.expand(nodes.tilt_x_deg, k), 0.0, ua.VariantType.Float)
@@ -206,7 +217,7 @@ async def serve_opcua(twin: PlcTwin, settings: OpcUaServerSettings,
         try:
             while True:
                 if twin.should_exit():
-                    return f"exit after {twin.elapsed_s():.2f} s (--exit-after-s)"
+                    return f"exit {twin.fault_clock_s():.2f} s after the first setpoint"
                 if not rejecting and twin.writes_rejected():
                     rejecting = True
                     for node_id in cmd:   # the user may read but no longer write them
@@ -215,8 +226,7 @@ async def serve_opcua(twin: PlcTwin, settings: OpcUaServerSettings,
                                                              ua.VariantType.Byte)),
                             ua.AttributeIds.UserAccessLevel)
                 if not twin.drop():
-                    values = [server.read_attribute_value(n).Value.Value for n in cmd]
-                    twin.setpoints_bar = np.asarray(values, dtype=float).reshape(slots, 3)
+                    twin.setpoints_bar = commands.reshape(slots, 3).copy()
                     current["image"] = twin.tick()
                 else:
                     twin.tick()   # a lost I/O cycle: the image is not exchanged

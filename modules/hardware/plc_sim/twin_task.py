@@ -26,7 +26,10 @@ TASK_PERIOD_S = 0.01
 
 @dataclass(frozen=True)
 class PlcFaults:
-    """Faults the simulated PLC injects (times from the start of serving).
+    """Faults the simulated PLC injects.
+
+    Times count from the first setpoint the PLC receives, so a fault meets a running client
+    however long it took to connect.
 
     Attributes:
         drop_rate: Fraction of datagrams lost in each direction (UDP); over OPC UA, the
@@ -60,9 +63,9 @@ class PlcFaults:
                 raise ValueError(f"{name} must be >= 0, got {value}")
 
     @staticmethod
-    def active(after_s: float | None, elapsed_s: float) -> bool:
-        """Whether a fault that starts at ``after_s`` is on at ``elapsed_s``."""
-        return after_s is not None and elapsed_s >= after_s
+    def active(after_s: float | None, elapsed_s: float | None) -> bool:
+        """Whether a fault that starts at ``after_s`` is on at ``elapsed_s`` (``None``: before)."""
+        return after_s is not None and elapsed_s is not None and elapsed_s >= after_s
 
 
 @dataclass(frozen=True)
@@ -102,19 +105,31 @@ class PlcTwin:
         self.rng = np.random.default_rng(faults.seed + 1)
         self.setpoints_bar = np.zeros((slot_count, 3))
         self.cycles = 0
+        self._first_command_cycle: int | None = None
         self._limits_bar = np.array([p.regulator.working_max_bar for p in chain.profiles])
         self._frozen = False
         delay_cycles = int(round(faults.delay_ms / (TASK_PERIOD_S * 1e3)))
         self._delayed: deque[ProcessImage] = deque(maxlen=delay_cycles + 1)
-        self.image = self._measure(0.0)
+        self.image = self._measure(None)
 
     def elapsed_s(self) -> float:
         """Task time since the start [s]."""
         return self.cycles * TASK_PERIOD_S
 
+    def mark_commanded(self) -> None:
+        """A setpoint arrived: the fault clock starts at the first one."""
+        if self._first_command_cycle is None:
+            self._first_command_cycle = self.cycles
+
+    def fault_clock_s(self) -> float | None:
+        """Task time since the first setpoint [s] (``None`` before it)."""
+        if self._first_command_cycle is None:
+            return None
+        return (self.cycles - self._first_command_cycle) * TASK_PERIOD_S
+
     def writes_rejected(self) -> bool:
         """Whether setpoint writes are refused now."""
-        return PlcFaults.active(self.faults.reject_writes_after_s, self.elapsed_s())
+        return PlcFaults.active(self.faults.reject_writes_after_s, self.fault_clock_s())
 
     def drop(self) -> bool:
         """Draw whether one datagram (or one image update) is lost."""
@@ -122,7 +137,7 @@ class PlcTwin:
 
     def should_exit(self) -> bool:
         """Whether the PLC goes away now."""
-        return PlcFaults.active(self.faults.exit_after_s, self.elapsed_s())
+        return PlcFaults.active(self.faults.exit_after_s, self.fault_clock_s())
 
     def tick(self) -> ProcessImage:
         """One task cycle: apply the setpoints, run the physics, publish the readings."""
@@ -131,7 +146,7 @@ class PlcTwin:
             self.sim.write_module(k, np.clip(self.setpoints_bar[k], 0.0, self._limits_bar[k]))
         self.sim.advance(TASK_PERIOD_S)
         self.cycles += 1
-        elapsed = self.elapsed_s()
+        elapsed = self.fault_clock_s()
         if not self._frozen and PlcFaults.active(self.faults.freeze_after_s, elapsed):
             self._frozen = True
             for k in range(n):
@@ -140,7 +155,7 @@ class PlcTwin:
         self.image = self._delayed[0]   # the oldest kept: delay_ms behind
         return self.image
 
-    def _measure(self, elapsed_s: float) -> ProcessImage:
+    def _measure(self, elapsed_s: float | None) -> ProcessImage:
         n, slots = self.chain.module_count, self.slot_count
         tilts = np.zeros((slots, 2))
         pressures = np.zeros((slots, 3))

@@ -84,6 +84,7 @@ async def serve_udp(twin: PlcTwin, settings: UdpSettings, bind_address: str,
             counters.malformed += 1
             return
         twin.setpoints_bar = settings.plc_applied_bar(values)
+        twin.mark_commanded()
         counters.setpoints += 1
         if not twin.drop():
             setpoint_port.transport.sendto(data, addr)
@@ -108,7 +109,7 @@ async def serve_udp(twin: PlcTwin, settings: UdpSettings, bind_address: str,
     try:
         while True:
             if twin.should_exit():
-                return f"exit after {twin.elapsed_s():.2f} s (--exit-after-s)"
+                return f"exit {twin.fault_clock_s():.2f} s after the first setpoint"
             image = twin.tick()
             state["since_send"] += 1
             resend = state["since_send"] >= PLC_RESEND_CYCLES

@@ -201,17 +201,20 @@ def test_rejected_writes_raise_bad_user_access_denied(chain2, certificates, serv
                                            ready)):
         adapters = _adapters(OpcUaLink(_secure(endpoint, certificates), 5.0, used_slots=(0,)),
                              (0,))
-        refused = None
+        failed = None
         for _ in range(200):
             try:
                 _cycle(adapters, [(2.0, 2.0, 2.0)])
-            except OpcUaWriteRejectedError as exc:
-                refused = exc
+            except CommunicationError as exc:
+                failed = exc
                 break
             time.sleep(0.01)
+        refused = adapters[0].link.write_error
         _close(adapters)
-    assert refused is not None and refused.status == "BadUserAccessDenied"
-    assert "pressure_cmd_bar[0]" in str(refused)
+    # The refusal makes the cycle's reads no answer (the safety layer's watchdog trips).
+    assert failed is not None and "setpoints not accepted" in str(failed)
+    assert isinstance(refused, OpcUaWriteRejectedError)
+    assert refused.status == "BadUserAccessDenied" and "pressure_cmd_bar[0]" in str(failed)
 
 
 def test_a_dropped_transport_reconnects_with_a_new_client(chain2: ChainModel, serving) -> None:

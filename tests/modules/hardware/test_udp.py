@@ -188,7 +188,7 @@ def test_a_dead_plc_is_no_answer(chain1: ChainModel, serving) -> None:
         adapter.activate()
         results = _cycles(adapter, np.full(3, 3.0), 150)
         adapter.close()
-    assert "exit" in state["reason"]
+    assert "after the first setpoint" in state["reason"]
     assert isinstance(results[-1], CommunicationError)
     assert "no reading from the PLC" in str(results[-1])
 
