@@ -11,8 +11,17 @@ bound violations and NaN (every result checked against every limit with
 The machine may be loaded by other work: the times are wall times of this process; compare
 runs made at the same time.
 
+Tracking (``--track``): the tip streamed along a horizontal circle of 20 mm radius, 1 mm
+per sample, centred on the workspace boundary (the tip with every module at the largest
+equal ``alpha_x`` every limit allows, the load rule included), so its outer half is out of
+reach; every solve warm-started from the last
+result, as the run loop does. Reported per N: median and p99 time per solve, the worst
+position error on the inner half (inside the boundary by more than 2 mm, the reachable
+half) and how many of those samples were not met, and the worst residual outside.
+
 Usage: ``python benchmarks/bench_resolver_fuzz.py [--goals 20000] [--sizes 1 3 6 10]
-[--budget-ms 5] [--seed 0]``; prints one JSON object.
+[--budget-ms 5] [--seed 0] [--track [--track-sizes 3 10] [--laps 5]]``; prints one JSON
+object.
 """
 
 from __future__ import annotations
@@ -25,9 +34,10 @@ import time
 import numpy as np
 
 from pneutrunk.cascade.config import ChainConfig
+from pneutrunk.cascade.goals import PositionGoal
 from pneutrunk.cascade.model import build_chain
 from pneutrunk.cascade.resolver.fuzz import fuzz_goal
-from pneutrunk.cascade.resolver.limits import check_targets
+from pneutrunk.cascade.resolver.limits import check_targets, sample_feasible_targets
 from pneutrunk.cascade.resolver.solver import Resolver
 
 
@@ -73,6 +83,48 @@ def fuzz_size(n: int, goals: int, budget_ms: float | None, seed: int) -> dict:
     }
 
 
+def track_size(n: int, laps: int, budget_ms: float | None, radius_m: float = 0.02,
+               step_m: float = 0.001) -> dict:
+    """Warm tracking along the half-reachable circle (see the module docstring)."""
+    resolver = Resolver(build_chain(ChainConfig(name=f"track_{n}", module_count=n)))
+    budget_s = None if budget_ms is None else budget_ms * 1e-3
+    along_x = np.zeros((n, 2))
+    along_x[:, 0] = 1.0
+    edge, _ = sample_feasible_targets(resolver, fractions=along_x)
+    centre = resolver.chain.model.tip_pose(edge).translation
+    outward = np.array([centre[0], centre[1], 0.0])
+    outward /= np.linalg.norm(outward)
+    along = np.cross([0.0, 0.0, 1.0], outward)
+    samples = int(round(2.0 * np.pi * radius_m / step_m))
+    angles = 2.0 * np.pi * np.arange(samples) / samples
+    circle = [centre + radius_m * (np.cos(a) * outward + np.sin(a) * along) for a in angles]
+    radial = radius_m * np.cos(angles)
+    result = resolver.solve(PositionGoal(tuple(circle[0])))
+    times_ms, errors_mm, met = [], [], []
+    for lap in range(laps + 1):          # the first lap is a warm-up
+        for point in circle:
+            t0 = time.perf_counter()
+            result = resolver.solve(PositionGoal(tuple(point)),
+                                    initial_tilts_rad=result.tilts_rad,
+                                    initial_stiffness_bar=result.stiffness_bar,
+                                    budget_s=budget_s)
+            elapsed_ms = (time.perf_counter() - t0) * 1e3
+            if lap:
+                times_ms.append(elapsed_ms)
+                errors_mm.append(result.position_error_mm)
+                met.append(result.status in ("reached", "clamped"))
+    t, e, ok = np.asarray(times_ms), np.asarray(errors_mm), np.asarray(met)
+    inner = np.tile(radial < -0.002, laps)
+    outer = np.tile(radial > 0.002, laps)
+    return {"modules": n, "samples": int(t.size), "budget_ms": budget_ms,
+            "solve_ms_median": float(np.median(t)), "solve_ms_p99": float(np.percentile(t, 99)),
+            "solve_ms_max": float(t.max()),
+            "inner_worst_error_mm": float(e[inner].max()),
+            "inner_not_met": int(np.sum(~ok[inner])),
+            "outer_worst_residual_mm": float(e[outer].max()),
+            "outer_met": int(np.sum(ok[outer]))}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -81,8 +133,15 @@ def main() -> None:
     parser.add_argument("--budget-ms", type=float, default=5.0,
                         help="time budget per solve [ms] (0: none)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--track", action="store_true", help="run the tracking benchmark")
+    parser.add_argument("--track-sizes", type=int, nargs="+", default=[3, 10])
+    parser.add_argument("--laps", type=int, default=5)
     args = parser.parse_args()
     budget = args.budget_ms if args.budget_ms > 0 else None
+    if args.track:
+        rows = [track_size(n, args.laps, budget) for n in args.track_sizes]
+        print(json.dumps({"tracking": rows}, indent=2))
+        return
     rows = []
     for n in args.sizes:
         rows.append(fuzz_size(n, args.goals, budget, args.seed))

@@ -62,6 +62,8 @@ _ACTIVE_DUAL_FRACTION = 1e-6
 _MIN_ADMM_ITERATIONS = 25
 # First guess of one ADMM iteration's time before any solve measured it [s].
 _ADMM_ITERATION_GUESS_S = 1e-5
+# Rounds of the active-set iteration before OSQP takes over.
+_ACTIVE_SET_ROUNDS = 8
 
 
 @dataclass(frozen=True)
@@ -77,6 +79,9 @@ class QPSettings:
             closed form (the stiffness steps have no linear term, so theirs is zero) and take
             it when it satisfies every constraint: it is then the QP's solution. Most
             iterations of a goal inside the workspace end here.
+        active_set_first: When the unconstrained minimiser is not feasible, try a few
+            rounds of a primal-dual active-set iteration (KKT solves of the rows it holds)
+            before OSQP; its result is exact when it checks out.
         refine_active_set: After OSQP, solve the equality-constrained QP of the active set
             its duals identify (a KKT system) and take that solution when it satisfies every
             row with duals of the right sign: OSQP's own polishing, done here because the
@@ -89,6 +94,7 @@ class QPSettings:
     max_iter: int = 4000
     polishing: bool = False
     unconstrained_first: bool = True
+    active_set_first: bool = True
     refine_active_set: bool = True
     fallback_eps: float = 1e-7
 
@@ -257,6 +263,10 @@ class ResolverQP:
         self._zero_dual = np.zeros(2 * nx)
         self._max_iter = settings.max_iter
         self._deadline_s = math.inf
+        self._multipliers = np.zeros(2 * nx)
+        self._active_x = np.zeros(nx)
+        self._rows = np.zeros(2 * nx)
+        self.active_set_solves = 0
         #: Running estimate of one ADMM iteration's wall time [s] (from the solves so far).
         self.admm_iteration_s = _ADMM_ITERATION_GUESS_S
 
@@ -376,6 +386,12 @@ class ResolverQP:
             self.unconstrained_steps += 1
             return QPSolution(True, "unconstrained optimum",
                               self.arrays.tilt_step.reshape(n, 2).copy(), np.zeros(n), 0)
+        if self.settings.active_set_first and self._step_current:
+            x = self.active_set()
+            if x is not None:
+                self.active_set_solves += 1
+                return QPSolution(True, "active set", x[:nt].reshape(n, 2).copy(),
+                                  x[nt:].copy(), 0)
         status_value, status, x, y, admm = self._osqp()
         ok = _usable(status_value, x)
         if ok and self.settings.refine_active_set:
@@ -401,8 +417,54 @@ class ResolverQP:
         if duals is None:
             return None
         x = np.empty(self._variable_count)
-        ok = refine_active_set(self.arrays, np.ascontiguousarray(duals, dtype=float), x)
-        return x if ok else None
+        code = refine_active_set(self.arrays, np.ascontiguousarray(duals, dtype=float), x,
+                                 self._multipliers)
+        return x if code == ACTIVE_SET_OK else None
+
+    def active_set(self, rounds: int = _ACTIVE_SET_ROUNDS) -> np.ndarray | None:
+        """The QP's solution by a primal-dual active-set iteration, or None.
+
+        Starts from the rows the unconstrained minimiser violates; each round solves the
+        KKT system of the current set (:func:`refine_active_set`), releases rows whose
+        multiplier has the wrong sign and holds rows the new point violates, until the
+        point checks out (the exact solution) or the set repeats or ``rounds`` pass (then
+        OSQP takes over). Small dense QPs with a few active bounds, as here, take 1-3
+        rounds where ADMM may take thousands of iterations.
+        """
+        a = self.arrays
+        nt, nx = self._tilt_count, self._variable_count
+        x = self._active_x
+        x[:nt] = a.tilt_step
+        x[nt:] = 0.0
+        signs = np.zeros(2 * nx)
+        for _ in range(rounds):
+            rows = self._row_values(x)
+            tol = 1e-9 * (1.0 + np.abs(rows))
+            held = signs.copy()
+            if np.any(signs):
+                held[(signs > 0.0) & (self._multipliers < -1e-12)] = 0.0
+                held[(signs < 0.0) & (self._multipliers > 1e-12)] = 0.0
+            held[rows > a.upper + tol] = 1.0
+            held[rows < a.lower - tol] = -1.0
+            if np.array_equal(held, signs) and np.any(signs):
+                return None   # the set repeats without checking out
+            signs = held
+            code = refine_active_set(a, signs, x, self._multipliers)
+            if code == ACTIVE_SET_OK:
+                return x.copy()
+            if code == ACTIVE_SET_DEGENERATE or not np.all(np.isfinite(x[:nx])):
+                return None
+        return None
+
+    def _row_values(self, x: np.ndarray) -> np.ndarray:
+        """``A x``: the variable rows, then every module's three pressure rows."""
+        a, n, nt = self.arrays, self.module_count, self._tilt_count
+        out = self._rows
+        out[:3 * n] = x
+        dq = x[:nt].reshape(n, 1, 2)
+        out[3 * n:] = (np.sum(a.dp_dtilt * dq, axis=2)
+                       + a.dp_dstiffness * x[nt:, None]).reshape(-1)
+        return out
 
     def _unconstrained_is_feasible(self) -> bool:
         """Whether the unconstrained minimiser (in ``arrays.tilt_step``) is feasible."""
@@ -652,9 +714,13 @@ def unconstrained_step(qp):  # pragma: no cover - compiled
     return _stored_step_is_feasible(qp)
 
 
+#: Outcomes of :func:`refine_active_set`.
+ACTIVE_SET_OK, ACTIVE_SET_DEGENERATE, ACTIVE_SET_WRONG_SIGN, ACTIVE_SET_INFEASIBLE = 0, 1, 2, 3
+
+
 @njit(cache=True)
-def refine_active_set(qp, duals, x_out):  # pragma: no cover - compiled
-    """Exact minimiser of the resolver QP on the active set its duals show.
+def refine_active_set(qp, duals, x_out, multipliers_out):  # pragma: no cover - compiled
+    """Exact minimiser of the resolver QP on the active set ``duals`` show.
 
     Rows whose dual exceeds ``1e-6`` of the largest in magnitude are held at their bound
     (lower for a negative dual, upper for a positive one, OSQP's sign convention); the
@@ -664,18 +730,22 @@ def refine_active_set(qp, duals, x_out):  # pragma: no cover - compiled
 
     Args:
         qp: :class:`QPArrays`.
-        duals: ``(6N,)`` OSQP duals.
-        x_out: ``(3N,)`` the refined solution (valid when True is returned).
+        duals: ``(6N,)`` OSQP duals, or ``+1`` / ``-1`` / ``0`` marking rows held at the
+            upper / lower bound / free.
+        x_out: ``(3N,)`` the minimiser on that active set (written unless degenerate).
+        multipliers_out: ``(6N,)`` its multipliers (zero on free rows; written likewise).
 
     Returns:
-        Whether the refined solution checks out.
+        :data:`ACTIVE_SET_OK` (the QP's solution), :data:`ACTIVE_SET_DEGENERATE` (dependent
+        or too many rows, not finite), :data:`ACTIVE_SET_WRONG_SIGN` (a multiplier says a
+        row should be released) or :data:`ACTIVE_SET_INFEASIBLE` (another row is violated).
     """
     n = qp.dp_dstiffness.shape[0]
     nx, row_count = 3 * n, 6 * n
     scale = 0.0
     for i in range(row_count):
         if not math.isfinite(duals[i]):
-            return False
+            return ACTIVE_SET_DEGENERATE
         scale = max(scale, abs(duals[i]))
     threshold = _ACTIVE_DUAL_FRACTION * max(scale, 1e-300)
     active = np.empty(row_count, dtype=np.int64)
@@ -687,7 +757,7 @@ def refine_active_set(qp, duals, x_out):  # pragma: no cover - compiled
             at_upper[m] = duals[i] > 0.0
             m += 1
     if m > nx:
-        return False
+        return ACTIVE_SET_DEGENERATE
     size = nx + m
     kkt = np.zeros((size, size))
     rhs = np.zeros(size)
@@ -711,17 +781,25 @@ def refine_active_set(qp, duals, x_out):  # pragma: no cover - compiled
                 kkt[columns[c], kkt_row] = coefficients[c]
         rhs[kkt_row] = qp.upper[r] if at_upper[a] else qp.lower[r]
     if not _solve_in_place(kkt, rhs):   # a degenerate active set (dependent rows)
-        return False
+        return ACTIVE_SET_DEGENERATE
     solution = rhs
-    for a in range(m):
-        multiplier = solution[nx + a]
-        if (not at_upper[a] and multiplier > 1e-12) or (at_upper[a] and multiplier < -1e-12):
-            return False
-    if not _satisfies_rows(solution[:nx], qp, 1e-9):
-        return False
     for i in range(nx):
         x_out[i] = solution[i]
-    return True
+    for i in range(row_count):
+        multipliers_out[i] = 0.0
+    # KKT: H x + g + A_act^T lambda = 0: lambda >= 0 at an upper, <= 0 at a lower bound
+    # (OSQP's dual convention).
+    sign_ok = True
+    for a in range(m):
+        multiplier = solution[nx + a]
+        multipliers_out[active[a]] = multiplier
+        if (not at_upper[a] and multiplier > 1e-12) or (at_upper[a] and multiplier < -1e-12):
+            sign_ok = False
+    if not sign_ok:
+        return ACTIVE_SET_WRONG_SIGN
+    if not _satisfies_rows(solution[:nx], qp, 1e-9):
+        return ACTIVE_SET_INFEASIBLE
+    return ACTIVE_SET_OK
 
 
 @register_jitable

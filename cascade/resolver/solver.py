@@ -81,6 +81,10 @@ _STIFFNESS_TOL_BAR = 1e-3
 _LOAD_TOL_BAR = 1e-3
 # Re-solves of a step's QP with tightened pressure rows before the step is halved instead.
 _TIGHTENINGS = 3
+# Weight of the first pull of overloaded modules towards zero tilt [1/rad] (goal: 1/m).
+_LOAD_RELIEF_PER_RAD = 0.01
+# Steps in a row that cannot reach the load minimum before the run counts as stuck.
+_LOAD_STALLS = 12
 
 
 class InfeasibleStartError(CascadeError):
@@ -429,9 +433,12 @@ class Resolver:
         damping = LevenbergMarquardt(self._damping)
         taken: _TakenStep | None = None
         best: _LocalMinimum | None = None
-        # The best iterate that carried its load, for a budget that runs out at one that
-        # does not (a step that raised P_agr towards the load minimum may not get there).
+        # The best iterate that carried its load, for an end at one that does not (a budget
+        # that runs out, or tilts whose load minimum the bellows band does not let P_agr
+        # reach): the result never breaks the load rule.
         carried: _LocalMinimum | None = None
+        # Steps in a row that could not raise P_agr to the load minimum.
+        load_stalls = 0
         run_best = math.inf
         stiffness_floor = self._stiffness_lower_bar
         goal_weights: np.ndarray | None = None
@@ -473,29 +480,35 @@ class Resolver:
             pos_err, ori_err = term.position_error_m, term.orientation_error_rad
             met = pos_err <= self._position_tolerance_m and (
                 ori_err is None or ori_err <= self._orientation_tolerance_rad)
-            if load_ok and budget_s is not None and (carried is None or merit < carried.merit):
-                carried = _LocalMinimum(merit, current, pos_err, ori_err, stiffness_floor)
-            stuck = (load_ok and stalls >= 4) or damping.exhausted
+            if load_ok:
+                if load_stalls:   # the load is carried again: progress is measured afresh
+                    run_best, stalls = merit, 0
+                load_stalls = 0
+                if carried is None or merit < carried.merit:
+                    carried = _LocalMinimum(merit, current, pos_err, ori_err, stiffness_floor)
+            stuck = (load_ok and stalls >= 4) or damping.exhausted or load_stalls >= _LOAD_STALLS
             out_of_time = time.perf_counter() >= deadline_s
             if (load_ok and met) or iterations >= max_iter or stuck:
                 near = self._near(pos_err, ori_err) or (
                     best is not None and self._near(best.position_error_m,
                                                     best.orientation_error_rad))
-                if met or not stuck or restarts >= allowed_restarts or not near:
+                # A run that stalls on the load rule is no sign of a far goal.
+                near = near or load_stalls >= _LOAD_STALLS
+                if (met and load_ok) or not stuck or restarts >= allowed_restarts or not near:
                     break
                 if out_of_time:   # a restart would be next
                     timed_out = True
                     break
                 # A local minimum short of the goal (typically a singular configuration of
                 # the chain): remember it and restart from a deterministic perturbation.
-                if best is None or merit < best.merit:
+                if load_ok and (best is None or merit < best.merit):
                     best = _LocalMinimum(merit, _Iterate(current.tilts.copy(),
                                                          current.stiffness.copy()),
                                          pos_err, ori_err, stiffness_floor)
                 restarts += 1
                 current = self._restart_point(restarts, current.stiffness)
                 damping, taken, stalls = LevenbergMarquardt(self._damping), None, 0
-                run_best = math.inf
+                run_best, load_stalls = math.inf, 0
                 stiffness_floor = self._stiffness_lower_bar
                 continue
             if out_of_time:
@@ -504,9 +517,20 @@ class Resolver:
             iterations += 1
             if damping.mu is None:
                 damping.start(term.jacobian * row_weights[:, None])
-            step = self._step(current, GoalLinearisation(
-                np.ascontiguousarray(term.jacobian), row_weights, term.error),
-                stiffness_floor, damping.mu, deadline_s)
+            linearised = GoalLinearisation(np.ascontiguousarray(term.jacobian), row_weights,
+                                           term.error)
+            if load_stalls:
+                linearised = self._with_load_relief(linearised, current, minimum, load_stalls)
+            step = self._step(current, linearised, stiffness_floor, damping.mu, deadline_s)
+            if step is None and not load_ok:
+                # The load minimum raised the P_agr floor where the bellows band leaves no
+                # step that meets it (tilts the load cannot be carried at): step from the
+                # current P_agr instead (the zero step is feasible), tilts away from there
+                # and P_agr towards the floor as far as the band allows.
+                step = self._step(current, linearised,
+                                  np.minimum(stiffness_floor, current.stiffness), damping.mu,
+                                  deadline_s)
+                load_stalls += 1
             if step is None:
                 failures += 1
                 damping.reject()
@@ -522,9 +546,8 @@ class Resolver:
             taken = _TakenStep(current, merit, predicted, term, row_weights, weighted_error, q,
                                pose.copy(), not load_ok)
             current = proposal
-        if timed_out:
-            met = met and load_ok
-        if timed_out and not load_ok and carried is not None:
+        met = met and load_ok
+        if not load_ok and carried is not None:
             current, pos_err, ori_err, merit = carried.iterate, carried.position_error_m, \
                 carried.orientation_error_rad, carried.merit
             stiffness_floor, met = carried.stiffness_floor_bar, False
@@ -542,6 +565,29 @@ class Resolver:
             self.qp.solves - solves0, self.qp.unconstrained_steps - shortcuts0, failures,
             started_s, last_minimum[1] if last_minimum[0] is current.tilts else None,
             timed_out, out_of_reach, restarts))
+
+    def _with_load_relief(self, goal: GoalLinearisation, current: _Iterate,
+                          minimum: np.ndarray, stalls: int) -> GoalLinearisation:
+        """The goal's linearisation plus a pull of the overloaded modules towards zero tilt.
+
+        The pulled modules: from the lowest one short of its load minimum up to the tip.
+        Used after steps that could not raise P_agr to the load minimum: the bellows band
+        forbids the needed P_agr at these tilts, and the goal alone does not say which of
+        the chain's redundant solutions carries its load. Less tilt from that module up
+        lowers the gravity torque and widens the band; the goal is then recovered by the
+        other modules. The pull's weight doubles with every such step [1/rad].
+        """
+        short = np.flatnonzero(current.stiffness < minimum - _LOAD_TOL_BAR)
+        if short.size == 0:
+            return goal
+        columns = np.arange(2 * int(short[0]), 2 * self.module_count)
+        rows = np.zeros((columns.size, 2 * self.module_count))
+        rows[np.arange(columns.size), columns] = 1.0
+        weight = _LOAD_RELIEF_PER_RAD * 2.0 ** min(stalls, 10)
+        return GoalLinearisation(
+            np.ascontiguousarray(np.vstack((goal.jacobian, rows))),
+            np.r_[goal.row_weights, np.full(columns.size, weight)],
+            np.r_[goal.error, -current.tilts.reshape(-1)[columns]])
 
     def _near(self, position_error_m: float, orientation_error_rad: float | None) -> bool:
         """Whether a residual is small enough for a restart to be worth it."""

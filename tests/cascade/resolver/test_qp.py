@@ -105,8 +105,50 @@ def test_qp_solves_a_box_constrained_least_squares_problem(shortcut):
     assert bound.dq[0, 0] == pytest.approx(0.2, abs=1e-5)
     assert bound.dq[0, 1] == pytest.approx((1.0 - 0.5 * 0.2) / 1.0, abs=1e-5)
     # The free problem's minimiser is feasible: closed form unless disabled; the bounded one
-    # needs OSQP.
-    assert (qp.unconstrained_steps, qp.solves) == ((1, 1) if shortcut else (0, 2))
+    # is solved by the active-set iteration from the unconstrained minimiser, or by OSQP
+    # when that is disabled too.
+    assert (qp.unconstrained_steps, qp.active_set_solves, qp.solves) == (
+        (1, 1, 0) if shortcut else (0, 0, 2))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_active_set_iteration_finds_osqp_s_solution(seed):
+    """Random convex QPs of the resolver's shape (boxes and pressure rows, a few active):
+    the active-set solution, when it checks out, is OSQP's at a tight tolerance."""
+    n = 3
+    rng = np.random.default_rng(seed)
+    exact = ResolverQP(n, QPSettings(unconstrained_first=True))
+    reference = ResolverQP(n, QPSettings(unconstrained_first=False, active_set_first=False,
+                                         refine_active_set=False, eps_abs=1e-10,
+                                         eps_rel=1e-10, max_iter=200_000))
+    m = rng.normal(size=(2 * n, 2 * n))
+    hess, gradient = m @ m.T + 0.1 * np.eye(2 * n), rng.normal(size=2 * n)
+    dp_dtilt, dp_ds = rng.normal(size=(n, 3, 2)), rng.uniform(0.2, 0.5, (n, 3))
+    free = np.linalg.solve(hess, -gradient)
+    pressure_rows = np.einsum("kbi,ki->kb", dp_dtilt, free.reshape(n, 2)).ravel()
+    # Loose bounds everywhere, then a few tilt steps and one pressure row bound halfway to
+    # the free minimiser (so they bind).
+    lower = np.r_[np.full(3 * n, -10.0), -np.abs(pressure_rows) - 1.0]
+    upper = np.r_[np.full(3 * n, 10.0), np.abs(pressure_rows) + 1.0]
+    for i in rng.choice(2 * n, 2, replace=False):
+        if free[i] > 0:
+            upper[i] = 0.5 * free[i]
+        else:
+            lower[i] = 0.5 * free[i]
+    row = 3 * n + int(rng.integers(3 * n))
+    if pressure_rows[row - 3 * n] > 0:
+        upper[row] = 0.5 * pressure_rows[row - 3 * n]
+    else:
+        lower[row] = 0.5 * pressure_rows[row - 3 * n]
+    for qp in (exact, reference):
+        qp.set_cost(hess, 1.0, gradient)
+        qp.set_pressure_rows(dp_dtilt, dp_ds)
+        qp.set_bounds(lower, upper)
+    ours, theirs = exact.solve(), reference.solve()
+    assert ours.ok and theirs.ok
+    assert exact.active_set_solves == 1
+    assert ours.dq == pytest.approx(theirs.dq, abs=1e-6)
+    assert ours.ds == pytest.approx(theirs.ds, abs=1e-6)
 
 
 def test_refinement_rejects_a_degenerate_active_set():
