@@ -80,7 +80,8 @@ class ChainLink(ABC):
         self._writers: set[int] = set()
         self._users = 0
         self._open = False
-        #: Why the last Write failed (``None`` after a good one); set by the protocol too.
+        #: Why the last Write failed; the protocol clears it when one succeeds (OPC UA learns
+        #: that one exchange later).
         self.write_error: CommunicationError | None = None
 
     # -- protocol hooks --------------------------------------------------------------------------

@@ -253,6 +253,7 @@ class UdpLink(ChainLink):
                                        (self._plc_ip, self.settings.plc_port))
         except OSError as exc:
             raise CommunicationError(self.name, f"setpoint datagram not sent: {exc}") from None
+        self.write_error = None
 
     # -- internals ---------------------------------------------------------------------------
     def _require_sockets(self) -> None:
