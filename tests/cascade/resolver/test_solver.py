@@ -290,3 +290,58 @@ def test_goals_for_other_frames(resolver_for):
 
     with pytest.raises(FrameNotFoundError):
         r.solve(PositionGoal((0.0, 0.0, 0.3), frame="gripper"))
+
+
+# -- time budget, warm starts ------------------------------------------------------------------
+
+
+def test_a_spent_budget_returns_the_feasible_start_as_timed_out(resolver_for):
+    """A budget gone by the first check: no step is taken; the start comes back, flagged."""
+    r = resolver_for(3)
+    tilts, _ = sample_feasible_targets(r, fractions=np.full((3, 2), 0.6))
+    res = r.solve(PoseGoal.from_se3(r.chain.model.tip_pose(tilts)), budget_s=1e-9)
+    assert res.status == "timed_out" and res.iterations == 0
+    assert res.tilts_rad == pytest.approx(np.zeros((3, 2)))
+    tip = r.chain.model.tip_pose(res.tilts_rad).translation
+    assert res.position_error_m == pytest.approx(np.linalg.norm(tip - r.chain.model.tip_pose(
+        tilts).translation))
+    assert check_targets(r, res.tilts_rad, res.stiffness_bar).ok()
+
+
+def test_a_budget_stops_a_long_solve_at_its_best_feasible_iterate(resolver_for):
+    """Just off the workspace, a cold solve searches with restarts; a budget cuts it short
+    with a residual no worse than the start's."""
+    r = resolver_for(3)
+    tilts, _ = sample_feasible_targets(r, fractions=np.full((3, 2), 1.0))
+    pose = r.chain.model.tip_pose(tilts)
+    goal = PositionGoal(tuple(pose.translation + 0.004 * pose.translation
+                              / np.linalg.norm(pose.translation)))
+    full = r.solve(goal)
+    cut = r.solve(goal, budget_s=2e-4)
+    assert full.status == "unreachable" and cut.status in ("timed_out", "unreachable")
+    assert cut.iterations <= full.iterations
+    start_error = np.linalg.norm(r.chain.model.tip_pose(np.zeros((3, 2))).translation
+                                 - np.asarray(goal.position_m))
+    assert cut.position_error_m <= start_error
+    assert check_targets(r, cut.tilts_rad, cut.stiffness_bar).ok()
+
+
+@pytest.mark.parametrize("budget", [0.0, -1.0, math.nan, math.inf])
+def test_a_bad_budget_is_rejected(resolver_for, budget):
+    with pytest.raises(GoalError, match="budget_s"):
+        resolver_for(1).solve(PositionGoal((0.0, 0.0, 0.1)), budget_s=budget)
+
+
+def test_a_warm_start_near_the_goal_does_not_restart(resolver_for):
+    """Tracking a point that moved 1 mm off the workspace: no restart search (a cold solve
+    of the same goal may restart), the closest feasible targets all the same."""
+    r = resolver_for(3)
+    tilts, stiffness = sample_feasible_targets(r, fractions=np.full((3, 2), 1.0))
+    pose = r.chain.model.tip_pose(tilts)
+    outward = pose.translation / np.linalg.norm(pose.translation)
+    goal = PositionGoal(tuple(pose.translation + 0.001 * outward))
+    warm = r.solve(goal, initial_tilts_rad=tilts, initial_stiffness_bar=stiffness)
+    assert warm.restarts == 0
+    assert warm.status in ("unreachable", "reached", "clamped")
+    assert warm.position_error_mm <= 1.0 + 1e-6     # no worse than where it started
+    assert check_targets(r, warm.tilts_rad, warm.stiffness_bar).ok()
