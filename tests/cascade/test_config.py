@@ -162,3 +162,38 @@ def test_twin_models_without_calibration_give_a_clear_error(monkeypatch):
     with pytest.raises(FeedForwardUnavailableError, match="'default' or a model file"):
         build_chain(parse_config("name: c\nmodule_count: 1\n"
                                  "module_defaults: {feedforward: twin}\n"))
+
+
+# -- adapters (issue 14) -------------------------------------------------------------------------
+def test_adapter_sim_keeps_its_old_spelling() -> None:
+    from pneutrunk.cascade.config import SimAdapterConfig
+
+    config = parse_config("name: a\nmodule_count: 2\nmodule_defaults: {adapter: sim}\n")
+    assert all(isinstance(m.adapter, SimAdapterConfig) for m in config.modules)
+
+
+def test_a_chain_adapter_applies_to_every_module_unless_one_names_its_own() -> None:
+    config = parse_config(
+        "name: a\nadapter: {kind: udp, plc_address: 10.0.0.2, scale_per_bar: 100}\n"
+        "modules:\n  - {}\n  - {adapter: {kind: udp, plc_address: 10.0.0.3, scale_per_bar: 10}}\n")
+    assert [m.adapter.plc_address for m in config.modules] == ["10.0.0.2", "10.0.0.3"]
+
+
+@pytest.mark.parametrize(("adapter", "line", "field", "reason"), [
+    ("{kind: opcua, endpoint: 'opc.tcp://10.0.0.1:4840'}", 3, "adapter.security",
+     "required field is missing"),
+    ("{kind: opcua, endpoint: 'opc.tcp://10.0.0.1:4840', security: {policy: Basic256Sha256}}",
+     3, "adapter.security", "needs 'certificate' and 'private_key'"),
+    ("{kind: opcua, endpoint: 'http://10.0.0.1', security: none}", 3, "adapter.endpoint",
+     "should match pattern"),
+    ("{kind: udp, plc_address: 10.0.0.2}", 3, "adapter.scale_per_bar",
+     "required field is missing"),
+    ("{kind: udp, plc_address: 10.0.0.2, scale_per_bar: 100, plc_port: 70000}", 3,
+     "adapter.plc_port", "less than or equal to 65535"),
+    ("{kind: modbus}", 3, "adapter", "does not match any of the expected tags"),
+])
+def test_adapter_errors_name_the_field(adapter: str, line: int, field: str, reason: str) -> None:
+    with pytest.raises(ConfigError) as info:
+        parse_config(f"name: a\nmodule_count: 1\nadapter: {adapter}\n", "c.yaml")
+    assert str(info.value).startswith(f"c.yaml:{line}: {field}: ")
+    assert reason in str(info.value)
