@@ -7,6 +7,9 @@
    against the plain per-reference loop of the same algorithm, in the same process; the
    ratio of medians is the figure (machines are noisy). Results are checked equal.
 
+3. With ``--regions CHAIN_YAML``: the resolver on a chain of calibrated models with and
+   without their validity regions (the cost of keeping targets inside them).
+
 Run: ``python benchmarks/bench_calibration.py [--runs 3] [--subset 20000] [--json]``
 (the loop costs about 140 us per query, so large subsets take a while: 20,000 x 3 levels
 about 8 s per repeat). Small batches favour the loop: per-epoch tree builds dominate
@@ -84,14 +87,62 @@ def bench_algorithm1(subset: int, repeats: int) -> dict:
             "speedup_median": round(float(np.median(loop_s) / np.median(fast_s)), 1)}
 
 
+def bench_region_guard(config_path: str, goals: int) -> dict:
+    """Resolver solve time on a chain of calibrated models with and without their regions.
+
+    Same goals (random reachable ones, seeded), the two resolvers alternating goal by goal in
+    this process; the ratio of medians is the cost of keeping targets inside the regions.
+    """
+    import dataclasses
+
+    from pneutrunk.cascade.config import load_config
+    from pneutrunk.cascade.goals import PositionGoal
+    from pneutrunk.cascade.model import build_chain
+    from pneutrunk.cascade.resolver.limits import sample_feasible_targets
+    from pneutrunk.cascade.resolver.solver import Resolver
+
+    chain = build_chain(load_config(config_path))
+    boxed = dataclasses.replace(chain, tilt_regions=())
+    with_regions, box_only = Resolver(chain), Resolver(boxed)
+    rng = np.random.default_rng(11)
+    targets = [sample_feasible_targets(with_regions, rng)[0] for _ in range(goals)]
+    times: dict[str, list[float]] = {"regions": [], "box_only": []}
+    unmet = {"regions": 0, "box_only": 0}
+    for tilts in targets:
+        goal = PositionGoal(tuple(chain.model.tip_pose(tilts).translation))
+        for name, resolver in (("regions", with_regions), ("box_only", box_only)):
+            t0 = time.perf_counter()
+            result = resolver.solve(goal)
+            times[name].append(time.perf_counter() - t0)
+            unmet[name] += result.status == "unreachable"
+    out = {name: {"median_ms": round(float(np.median(t)) * 1e3, 3),
+                  "p95_ms": round(float(np.percentile(t, 95)) * 1e3, 3),
+                  "unreachable": unmet[name]} for name, t in times.items()}
+    out["goals"] = goals
+    out["ratio_median"] = round(float(np.median(times["regions"]) / np.median(times["box_only"])),
+                                3)
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=3, help="pipeline repetitions")
     parser.add_argument("--subset", type=int, default=20000,
                         help="references per level of the Algorithm 1 comparison")
     parser.add_argument("--repeats", type=int, default=2, help="Algorithm 1 repetitions")
+    parser.add_argument("--regions", metavar="CHAIN_YAML",
+                        help="only time the resolver on this chain of calibrated models with "
+                             "and without their validity regions (e.g. "
+                             "examples/chain_calibrated.yaml once its models are written)")
+    parser.add_argument("--goals", type=int, default=200, help="goals of --regions")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
+    if args.regions:
+        print(json.dumps({"cpus": os.cpu_count(),
+                          "load_average_1min": round(os.getloadavg()[0], 2),
+                          "region_guard": bench_region_guard(args.regions, args.goals)},
+                         indent=1))
+        return
     result = {"cpus": os.cpu_count(), "load_average_1min": round(os.getloadavg()[0], 2),
               "pipeline": bench_pipeline(args.runs),
               "algorithm1": bench_algorithm1(args.subset, args.repeats)}

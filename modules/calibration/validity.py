@@ -26,6 +26,7 @@ margin.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -368,7 +369,9 @@ class ChainRegions:
     """The validity regions of a chain's modules, for the resolver (tilts in radians).
 
     Modules whose model has no region (format version 1) are unconstrained here (their box
-    applies elsewhere).
+    applies elsewhere). The resolver evaluates one tilt per module several times per
+    iteration, so the regions are stacked once into padded tables and every call is a few
+    whole-chain array operations, whatever the module count.
 
     Args:
         regions: One :class:`TiltRegion` or ``None`` per module.
@@ -377,37 +380,137 @@ class ChainRegions:
     def __init__(self, regions: list[TiltRegion | None] | tuple[TiltRegion | None, ...]) -> None:
         self.regions = tuple(regions)
         self.active = tuple(k for k, r in enumerate(self.regions) if r is not None)
+        if not self.active:
+            return
+        used = [self.regions[k] for k in self.active]
+        count = used[0].support_deg.shape[1]
+        if any(r.support_deg.shape[1] != count for r in used):
+            # Different direction counts cannot share one table: resample is not worth it.
+            raise InvalidInputError("regions", "the chain's regions use different numbers "
+                                    "of directions")
+        width = max(r.levels_bar.size for r in used)
+        m = len(used)
+        self._index = np.array(self.active)
+        self._levels = np.full((m, width), np.inf)
+        self._support = np.zeros((m, width, count))
+        self._centres = np.zeros((m, width, 2))
+        self._sizes = np.array([r.levels_bar.size for r in used])
+        for i, r in enumerate(used):
+            n = r.levels_bar.size
+            self._levels[i, :n] = r.levels_bar
+            # Padding repeats the last level so an index past it reads the last polygon.
+            self._support[i, :n], self._support[i, n:] = r.support_deg, r.support_deg[-1]
+            self._centres[i, :n], self._centres[i, n:] = r.centre_deg, r.centre_deg[-1]
+        self._normals_t = directions(count).T.copy()                   # (2, K)
+        self._box = np.array([r.box_deg for r in used])                 # (m, 2, 2)
+        self._rows = np.arange(m)
+        # The quick test, in plain floats: the disc of the interpolated centre and inradius
+        # lies inside the interpolated polygon (discs interpolate as the polygons do), and
+        # most iterates are inside it. Per level: (level, cx, cy, radius) [bar, deg].
+        eye = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
+        self._discs = []
+        for r in used:
+            rows = np.r_[r.normals, eye]
+            box = r.box_deg
+            table = []
+            for level, h, c in zip(r.levels_bar, r.support_deg, r.centre_deg, strict=True):
+                room = np.r_[h, box[0, 1], box[1, 1], -box[0, 0], -box[1, 0]] - rows @ c
+                table.append((float(level), float(c[0]), float(c[1]), max(float(room.min()), 0.0)))
+            self._discs.append(table)
+
+    def _inside_discs(self, tilts_deg: np.ndarray, stiffness_bar: np.ndarray) -> list[float]:
+        """Per active module the slack to its inscribed disc [deg] (``> 0``: surely inside)."""
+        out = []
+        for j, k in enumerate(self.active):
+            table = self._discs[j]
+            p = float(stiffness_bar[k])
+            if p <= table[0][0] or len(table) == 1:
+                _, cx, cy, radius = table[0]
+            elif p >= table[-1][0]:
+                _, cx, cy, radius = table[-1]
+            else:
+                i = 0
+                while table[i + 1][0] < p:
+                    i += 1
+                a, b = table[i], table[i + 1]
+                w = (p - a[0]) / (b[0] - a[0])
+                cx, cy = a[1] + w * (b[1] - a[1]), a[2] + w * (b[2] - a[2])
+                radius = a[3] + w * (b[3] - a[3])
+            dx, dy = float(tilts_deg[k, 0]) - cx, float(tilts_deg[k, 1]) - cy
+            out.append(radius - math.sqrt(dx * dx + dy * dy))
+        return out
 
     def __bool__(self) -> bool:
         return bool(self.active)
 
+    def _at(self, stiffness_bar: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Support values ``(m, K)`` and centres ``(m, 2)`` of the active modules."""
+        s = np.asarray(stiffness_bar, float).reshape(-1)[self._index]
+        lo = self._levels[:, 0]
+        hi = self._levels[self._rows, self._sizes - 1]
+        s = np.minimum(np.maximum(s, lo), hi)
+        i = np.minimum((self._levels <= s[:, None]).sum(axis=1) - 1, self._sizes - 2)
+        i = np.maximum(i, 0)
+        nxt = np.minimum(i + 1, self._sizes - 1)
+        span = self._levels[self._rows, nxt] - self._levels[self._rows, i]
+        w = np.where(span > 0, (s - self._levels[self._rows, i]) / np.where(span > 0, span, 1.0),
+                     0.0)[:, None]
+        h = (1.0 - w) * self._support[self._rows, i] + w * self._support[self._rows, nxt]
+        c = (1.0 - w) * self._centres[self._rows, i] + w * self._centres[self._rows, nxt]
+        return h, c
+
+    def _excess(self, t_deg: np.ndarray, h: np.ndarray) -> np.ndarray:
+        poly = (t_deg @ self._normals_t - h).max(axis=1)
+        box = np.maximum(self._box[:, :, 0] - t_deg, t_deg - self._box[:, :, 1]).max(axis=1)
+        return np.maximum(poly, box)
+
     def excess_deg(self, tilts_rad: np.ndarray, stiffness_bar: np.ndarray) -> np.ndarray:
         """``(N,)`` how far each module's tilt lies outside its region at its ``P_agr`` [deg].
 
-        ``<= 0`` inside; ``-inf`` for modules without a region; the ``P_agr`` is clamped into
+        ``> 0``: the distance outside (along the worst half plane); ``<= 0``: inside (when
+        every module is well inside, minus its distance to an inscribed disc, a lower bound
+        of the margin); ``-inf`` for modules without a region. The ``P_agr`` is clamped into
         the region's level range (the ``P_agr`` range is a limit of its own).
         """
-        t = np.degrees(np.asarray(tilts_rad, float).reshape(-1, 2))
-        s = np.asarray(stiffness_bar, float).reshape(-1)
+        t = np.asarray(tilts_rad, float).reshape(-1, 2)
         out = np.full(t.shape[0], -np.inf)
-        for k in self.active:
-            r = self.regions[k]
-            lo, hi = r.p_agr_range_bar
-            out[k] = float(r.excess_deg(t[k, 0], t[k, 1], min(max(s[k], lo), hi)))
+        if self.active:
+            deg = np.degrees(t)
+            s = np.asarray(stiffness_bar, float).reshape(-1)
+            slack = self._inside_discs(deg, s)
+            if min(slack) > 1e-9:       # all inside: minus the slack, a bound of the margin
+                out[self._index] = [-v for v in slack]
+                return out
+            h, _ = self._at(s)
+            out[self._index] = self._excess(deg[self._index], h)
         return out
 
     def pull_inside(self, tilts_rad: np.ndarray, stiffness_bar: np.ndarray) -> np.ndarray:
         """Tilts ``(N, 2)`` [rad] moved radially into each module's region at its ``P_agr``.
 
-        Tilts already inside are returned unchanged (bit for bit).
+        The map of :meth:`TiltRegion.pull_inside`; tilts already inside are returned
+        unchanged (bit for bit).
         """
         t = np.array(tilts_rad, float).reshape(-1, 2)
+        if not self.active:
+            return t
         s = np.asarray(stiffness_bar, float).reshape(-1)
-        for k in self.active:
-            r = self.regions[k]
-            deg = np.degrees(t[k])
-            lo, hi = r.p_agr_range_bar
-            level = min(max(s[k], lo), hi)
-            if r.excess_deg(deg[0], deg[1], level) > 0.0:
-                t[k] = np.radians(r.pull_inside(deg, np.float64(level)))
+        if min(self._inside_discs(np.degrees(t), s)) > 1e-9:
+            return t
+        h, c = self._at(s)
+        deg = np.degrees(t[self._index])
+        outside = self._excess(deg, h) > 0.0
+        if not outside.any():
+            return t
+        d = deg - c
+        rise = d @ self._normals_t                                      # (m, K)
+        room = h - c @ self._normals_t
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lam = np.where(rise > 0, room / rise, np.inf).min(axis=1)
+            hi = np.where(d > 0, (self._box[:, :, 1] - c) / d, np.inf)
+            lo = np.where(d < 0, (self._box[:, :, 0] - c) / d, np.inf)
+        lam = np.clip(np.minimum(lam, np.minimum(hi, lo).min(axis=1)), 0.0, 1.0)
+        pulled = c + (lam * (1.0 - 1e-9))[:, None] * d
+        rows = self._index[outside]
+        t[rows] = np.radians(pulled[outside])
         return t
