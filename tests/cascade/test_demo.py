@@ -101,6 +101,12 @@ def _children(pid: int) -> list[int]:
     return out
 
 
+def _default_sigint() -> None:
+    """In the child: Ctrl-C's default action (a shell's background job starts with SIGINT
+    ignored, which a child would inherit, and Python then installs no KeyboardInterrupt)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _is_running(pid: int) -> bool:
     try:
         state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
@@ -117,7 +123,7 @@ def test_signal_keeps_the_log_and_leaves_no_meshcat_server(tmp_path, sig, code,
     log = tmp_path / "run.jsonl"
     proc = subprocess.Popen([sys.executable, "-m", "cascade", "demo", "--log", str(log)],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+                            text=True, preexec_fn=_default_sigint)
     try:
         server = None
         deadline = time.monotonic() + 60
@@ -198,7 +204,7 @@ def test_viewer_stays_after_the_goals_until_ctrl_c(tmp_path) -> None:
 
     proc = subprocess.Popen([sys.executable, "-m", "cascade", "demo", "--config",
                              str(_config(tmp_path, 1))], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint)
     try:
         lines = []
         deadline = time.monotonic() + 240
