@@ -436,3 +436,28 @@ def test_cascade_resolve_on_the_calibrated_chain(calibrated_chain, capsys):
                  f"{z:.6f}", "--json"])
     out = json.loads(capsys.readouterr().out)
     assert code == 0 and out["status"] in ("reached", "clamped")
+
+
+def test_ctrl_c_stops_cleanly_and_the_sweep_resumes(chain_1, tmp_path):
+    import signal
+    import time
+
+    out = tmp_path / "cloud.csv"
+    proc = _sweep_cli("--config", str(chain_1), "--module", "1", "--step-bar", "2.4",
+                      "--samples", "5", "-o", str(out), "--json")
+    deadline = time.monotonic() + 240
+    while _rows(out) < 4 and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    assert "interrupted: vented and stopped" in stderr and "--resume" in stderr
+    kept = _rows(out)
+    assert 4 <= kept < 27 and out.read_text().endswith("\n")
+    proc = _sweep_cli("--config", str(chain_1), "--module", "1", "--step-bar", "2.4",
+                      "--samples", "5", "-o", str(out), "--resume", "--json")
+    stdout, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 0, stderr
+    assert json.loads(stdout)["resumed_from"] == kept
+    np.testing.assert_array_equal(np.loadtxt(out, delimiter=",", skiprows=1)[:, 5],
+                                  np.arange(27))
