@@ -27,22 +27,31 @@ class Setup:
     """The module, its feed-forward model and the loop timing used by all experiments.
 
     Attributes:
-        profile: Module profile of the twin and the controllers.
+        profile: The nominal module profile the controllers declare (their kinematics and
+            pressure range).
         ff_model: Feed-forward model (default: the one shipped for the profile, loaded
             when the setup is made).
         loop: Loop timing.
         seed: Base seed of the sensor noise (each run derives its own).
+        plant: Profile of the twin the controllers run on (``None``: ``profile``; a perturbed
+            or identified plant keeps the controllers from knowing the plant, DESIGN 3.3a).
     """
 
     profile: ModuleProfile = PNEUTRUNK
     ff_model: FeedForwardModel | None = None
     loop: LoopConfig = field(default_factory=LoopConfig)
     seed: int = 1
+    plant: ModuleProfile | None = None
 
     def __post_init__(self) -> None:
         if self.ff_model is None:
             # Resolved once here, so every run of an experiment uses the same model.
             object.__setattr__(self, "ff_model", load_default_model(self.profile.name))
+
+    @property
+    def plant_profile(self) -> ModuleProfile:
+        """The profile the twin is built from."""
+        return self.plant if self.plant is not None else self.profile
 
     def model(self) -> FeedForwardModel:
         """The feed-forward model in use."""
@@ -66,8 +75,8 @@ class Setup:
     def loop_for(self, controller: TiltController, run_index: int,
                  profile: ModuleProfile | None = None,
                  payload: Payload | None = None) -> ClosedLoop:
-        """A closed loop on a fresh twin (at rest, zero pressure, zero tilt)."""
-        twin = ModuleTwin(profile or self.profile, seed=self.seed * 1000 + run_index,
+        """A closed loop on a fresh twin of the plant (at rest, zero pressure, zero tilt)."""
+        twin = ModuleTwin(profile or self.plant_profile, seed=self.seed * 1000 + run_index,
                           payload=payload)
         return ClosedLoop(twin, controller, self.loop)
 

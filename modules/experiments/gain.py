@@ -77,7 +77,7 @@ def run_case(setup: Setup, gain: str, case: str, warmup_s: float, hold_s: float,
     """One gain in one case; returns the step's record and its figures."""
     start, end, mismatched = CASES[case]
     ctrl = FFvIController(setup.model(), setup.profile, STIFFNESS_BAR, FFvIConfig(**GAINS[gain]))
-    plant = residual_profile(setup.profile) if mismatched else setup.profile
+    plant = residual_profile(setup.plant_profile) if mismatched else setup.plant_profile
     loop = setup.loop_for(ctrl, run_index, profile=plant)
     loop.run(warmup_s, lambda t: start, progress=scaled(progress, 0.0, 0.4))
     record = loop.run(hold_s, lambda t: end, progress=scaled(progress, 0.4, 0.6))

@@ -93,7 +93,7 @@ def run(out_dir: Path, quick: bool = False, setup: Setup | None = None,
     setup = setup or Setup()
     warmup_s, hold_s = (4.0, 4.0) if quick else (10.0, 6.0)
     ramp_s = min(RAMP_S, 0.5 * hold_s)
-    probe = ModuleTwin(setup.profile)
+    probe = ModuleTwin(setup.plant_profile)
     band = reachable_band(probe, TILT_DEG, 2.5 if quick else 0.25)
     if progress:
         progress(0.1)

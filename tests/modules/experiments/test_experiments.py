@@ -180,3 +180,37 @@ def test_cli_rejects_a_missing_model(tmp_path, capsys):
                  "--ff-model", str(tmp_path / "none.json")])
     assert code == 2
     assert "none.json" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def two_plants(tmp_path_factory):
+    out = tmp_path_factory.mktemp("plants")
+    code = main(["experiment", "step", "--quick", "--out", str(out), "--plants", "2",
+                 "--strict", "--json"])
+    return code, out
+
+
+def test_cli_plants_report_each_check_and_the_spread_of_every_figure(two_plants):
+    code, out = two_plants
+    info = json.loads((out / "plants.json").read_text())
+    assert info["plants"] == 2 and info["plant_seeds"] == [0, 1]
+    for k in (0, 1):
+        assert (out / f"plant_{k}" / "step.md").stat().st_size > 0
+    met = info["checks_met_on_plants"]
+    assert met and all(0 <= v <= 2 for v in met.values())
+    rise = info["figures_over_plants"]["step"]["ffvi[0].rise_s"]
+    assert rise["min"] <= rise["median"] <= rise["max"]
+    # Two different plants: some figure differs between them.
+    assert any(f["min"] < f["max"] for f in info["figures_over_plants"]["step"].values())
+    # --strict: exit 1 exactly when a check failed on some plant.
+    assert code == (1 if any(v < 2 for v in met.values()) else 0)
+
+
+def test_cli_strict_fails_on_a_check_that_is_not_met(tmp_path, monkeypatch):
+    from pneutrunk.modules.experiments import step
+
+    monkeypatch.setattr(step, "evaluate_checks", lambda section: {"always_fails": False})
+    args = ["experiment", "step", "--quick", "--out", str(tmp_path), "--plant-seed", "3"]
+    assert main(args) == 0            # the report alone never fails
+    assert main([*args, "--strict"]) == 1
+    assert json.loads((tmp_path / "run.json").read_text())["plant_seed"] == 3
