@@ -13,6 +13,7 @@ every ``type=float`` value finite (``nan`` is refused with the option's name), e
 from __future__ import annotations
 
 import argparse
+import copy
 import importlib
 import importlib.metadata
 import math
@@ -61,6 +62,23 @@ def seed_int(text: str) -> int:
     return value
 
 
+class DefaultsHelpFormatter(argparse.HelpFormatter):
+    """Help that states each option's default.
+
+    Unless it has none (``None``, a flag's ``False``) or its help already says it.
+    """
+
+    def add_argument(self, action: argparse.Action) -> None:
+        """As ``HelpFormatter.add_argument``, with ``(default: ...)`` appended to the help."""
+        shown = action.help not in (None, argparse.SUPPRESS) and action.option_strings \
+            and action.default not in (None, False, argparse.SUPPRESS) \
+            and "default" not in action.help
+        if shown:
+            action = copy.copy(action)
+            action.help = f"{action.help} (default: %(default)s)"
+        super().add_argument(action)
+
+
 class CascadeParser(argparse.ArgumentParser):
     """An ``ArgumentParser`` with the rules every ``cascade`` (sub)command follows.
 
@@ -69,7 +87,7 @@ class CascadeParser(argparse.ArgumentParser):
     """
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
-        kwargs.setdefault("formatter_class", argparse.ArgumentDefaultsHelpFormatter)
+        kwargs.setdefault("formatter_class", DefaultsHelpFormatter)
         super().__init__(*args, **kwargs)
         # ``type=float`` resolves through the registry, so every float option (also in
         # argument groups, which share it) is checked for finiteness.
@@ -77,8 +95,9 @@ class CascadeParser(argparse.ArgumentParser):
         self.subcommands: dict[str, CascadeParser] = {}
 
     def add_argument(self, *args: Any, **kwargs: Any) -> argparse.Action:
-        """As ``ArgumentParser.add_argument``; a ``--seed`` takes an integer >= 0."""
-        if "--seed" in args and kwargs.get("type") in (None, int):
+        """As ``ArgumentParser.add_argument``; a seed (``--seed``, ``--...-seed``) is >= 0."""
+        is_seed = any(str(a).startswith("--") and str(a).endswith("seed") for a in args)
+        if is_seed and kwargs.get("type") in (None, int):
             kwargs["type"] = seed_int
         return super().add_argument(*args, **kwargs)
 

@@ -62,7 +62,14 @@ def test_the_tree_holds_the_known_commands() -> None:
 @pytest.mark.parametrize(("path", "parser"), ALL, ids=IDS)
 def test_every_subcommand_has_a_description_and_shows_defaults(path, parser) -> None:
     assert parser.description and len(parser.description) > 20, f"{' '.join(path)}"
-    assert issubclass(parser.formatter_class, argparse.ArgumentDefaultsHelpFormatter)
+    body = parser.format_help().split("\noptions:", 1)[1]
+    entries = {m.group(1): m.group(0) for m in
+               re.finditer(r"\n  (-[^\n]*?)(?=[ ,\n])[^\n]*(?:\n {6,}[^\n]*)*", body)}
+    for action in options_of(parser):
+        if action.default in (None, False, argparse.SUPPRESS) or not action.help:
+            continue
+        entry = next(e for e in entries.values() if action.option_strings[-1] in e)
+        assert "default" in entry, f"cascade {' '.join(path)} {action.option_strings[-1]}"
 
 
 @pytest.mark.parametrize(("path", "parser"), ALL, ids=IDS)
@@ -71,7 +78,7 @@ def test_every_numeric_option_names_its_unit(path, parser) -> None:
     for action in options_of(parser):
         # A seed identifies a random stream: no quantity, no unit.
         if action.type not in NUMERIC_TYPES or action.choices is not None \
-                or action.type is seed_int:
+                or action.type is seed_int or action.dest.endswith("seed"):
             continue
         named = action.dest.endswith(UNIT_SUFFIXES)
         if not (named or BRACKETED_UNIT.search(action.help or "")):
