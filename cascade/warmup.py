@@ -7,7 +7,9 @@ a machine pays for compilation: about 15 s on this 2-core machine (15.4 s measur
 :class:`KernelWarmup` listens to Numba's ``numba:compile`` event, which Numba raises only
 when a kernel is *not* found in its cache (a cache miss), just before it compiles. The
 first such event for a project kernel prints one line on stderr; a run whose kernels are
-all cached prints nothing.
+all cached prints nothing. The CLI's ``main`` listens around every command (``cascade demo``,
+``run``, ``resolve``, ``bench``, ``twin``, ``experiment``, ...), so whichever compiles first
+says so.
 
 Compiling in a second process (which an earlier version offered, opt-in) did not pay on
 the shared 2-core machine (first goal 1.12x later at light load): the resolver's kernels
