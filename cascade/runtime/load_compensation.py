@@ -20,13 +20,40 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from pneutrunk.cascade.errors import CascadeError
 from pneutrunk.modules.control.base import FeedForward
 from pneutrunk.modules.physics.dynamics import BellowsForceModel
 from pneutrunk.modules.physics.multibody import ChainModel
 
 _DP_BAR = 0.05
-STIFFNESS_FLOOR_RATIO = 0.15
+#: Share of the bellows' own tilt stiffness a module keeps against the gravity gradient of the
+#: chain above it (its P_agr floor). 0.15 left the base of a 7-module chain so close to
+#: buckling that its sway (0.6-0.8 Hz) grew under the integral action with the one-cycle I/O
+#: delay; at 0.5 it decays (tuned on random reachable goals, seed 11, 4-7 modules).
+STIFFNESS_FLOOR_RATIO = 0.5
 _DA_RAD = 1e-3
+
+
+class CannotStandError(CascadeError):
+    """A module would need more ``P_agr`` than its feed-forward model covers to carry the chain.
+
+    Attributes:
+        module: 1-based module number (base is 1).
+        needed_bar: The ``P_agr`` it needs to stand at home [bar] (``inf``: none does).
+        model_max_bar: Where its feed-forward model ends [bar].
+    """
+
+    def __init__(self, module: int, needed_bar: float, model_max_bar: float) -> None:
+        self.module = module
+        self.needed_bar = needed_bar
+        self.model_max_bar = model_max_bar
+        needs = (f"P_agr >= {needed_bar:.1f} bar" if np.isfinite(needed_bar)
+                 else "more P_agr than its bellows can give (3 x the working maximum)")
+        super().__init__(
+            f"module {module} cannot hold the chain above it at home: it needs {needs} to keep "
+            f"{STIFFNESS_FLOOR_RATIO:g} of its bellows' tilt stiffness against the load, but "
+            f"its feed-forward model ends at {model_max_bar:.1f} bar (use fewer modules, a "
+            "lighter payload or a model calibrated to higher P_agr)")
 
 
 class LoadCompensation:
@@ -38,11 +65,13 @@ class LoadCompensation:
         damping_ratio: Damping ratio the sway damping aims at per module (0: none).
         max_damped_rad_s: Above this sway frequency the damping ratio rolls off as
             ``(max / omega)^2`` (the regulators, about 0.4 s to full pressure, cannot follow
-            faster sway) [rad/s].
+            faster sway) [rad/s]. With the one-cycle I/O delay, 10 rad/s made the rate
+            feedback excite the 2.5-6 Hz modes of 4- and 7-module chains; 5 rad/s damps
+            their 0.8-1.6 Hz sway without (tuned on random reachable goals, seed 11).
     """
 
     def __init__(self, chain: ChainModel, max_offset_bar: float = 1.5,
-                 damping_ratio: float = 1.5, max_damped_rad_s: float = 10.0) -> None:
+                 damping_ratio: float = 1.5, max_damped_rad_s: float = 5.0) -> None:
         self.chain = chain
         self.model = chain.model
         self.data = chain.model.createData()
@@ -218,6 +247,31 @@ def stability_stiffness_bar(chain: ChainModel, feedforward: list[FeedForward],
         pending &= ~done
         level = np.where(pending, np.minimum(level + step_bar, p_agr_max_bar), level)
     return out
+
+
+def check_can_stand(chain: ChainModel, feedforward: list[FeedForward],
+                    p_agr_max_bar: np.ndarray) -> None:
+    """Refuse a chain whose modules cannot carry it at home within their models' ``P_agr``.
+
+    Args:
+        chain: The chain model.
+        feedforward: Each module's feed-forward evaluator.
+        p_agr_max_bar: ``(N,)`` upper end of each module's model [bar].
+
+    Raises:
+        CannotStandError: For the first module (from the base) that needs more.
+    """
+    n = chain.module_count
+    ceiling = np.array([3.0 * p.pressure_max_bar for p in chain.profiles])
+    needed = stability_stiffness_bar(chain, feedforward, np.zeros(n), ceiling)
+    comp = LoadCompensation(chain)
+    ff = np.array([feedforward[k](np.zeros(2), needed[k]) for k in range(n)])
+    total, bellows = comp.tilt_stiffness(np.zeros((n, 2)), ff)
+    reachable = total >= STIFFNESS_FLOOR_RATIO * bellows
+    for k in range(n):
+        need = float(needed[k]) if reachable[k] else float("inf")
+        if need > float(p_agr_max_bar[k]) + 1e-9:
+            raise CannotStandError(k + 1, need, float(p_agr_max_bar[k]))
 
 
 def integral_gain_scale(chain: ChainModel) -> np.ndarray:

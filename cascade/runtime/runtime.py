@@ -74,6 +74,7 @@ from pneutrunk.cascade.runtime.fault_policy import (
 from pneutrunk.cascade.runtime.load_compensation import (
     CompensatedFeedForward,
     LoadCompensation,
+    check_can_stand,
     integral_gain_scale,
     stability_stiffness_bar,
 )
@@ -84,8 +85,14 @@ from pneutrunk.modules.control.gain_schedule import LinearGain
 from pneutrunk.modules.hardware.adapter import ModuleAdapter
 from pneutrunk.modules.hardware.safety import SafetyConfig, SafetyLayer
 from pneutrunk.modules.hardware.sim import SimulatedChain
+from pneutrunk.modules.physics.multibody import ChainModel, Payload
+from pneutrunk.modules.twin.plant import plant_profiles
 
-RATE_FILTER_S = 0.05
+#: Time constant of the tilt-rate estimate the sway damping uses [s]. The rate feedback acts
+#: one cycle late (the I/O delay) and through the regulators' lag: 0.05 s added enough phase
+#: to leave the 1-2 Hz sway of 5-7 module chains undamped; 0.03 s damps it (tuned on random
+#: reachable goals, seed 11, not on the demo's).
+RATE_FILTER_S = 0.03
 POSITION_TOLERANCE_MM = 2.0
 ORIENTATION_TOLERANCE_DEG = 1.0
 #: Settling threshold as a tilt [deg]: the tip error may be this angle seen from the base
@@ -159,6 +166,10 @@ class RuntimeOptions:
         load_compensation: Add the load feed-forward and the sway damping of
             :mod:`pneutrunk.cascade.runtime.load_compensation`.
         sway_damping_ratio: Damping ratio the sway damping aims at per module.
+        plant_seed: Run the ``sim`` twin on a plant drawn with this seed from the profiles
+            (:func:`pneutrunk.modules.twin.plant.plant_profiles`, each parameter within its
+            documented spread); the controller side keeps the nominal profiles and the
+            calibrated models (DESIGN 3.3a). ``None``: the twin is the nominal profiles.
         viewer_rate_hz: Viewer updates per second of chain time [Hz] (the viewer's own
             ``frame_rate_hz`` when it has one, so a recording plays back in real time).
         resolver_budget_fraction: Time budget of each resolver solve of the task loop, as
@@ -175,6 +186,7 @@ class RuntimeOptions:
     stiffness_ramp_s: float = 1.5
     load_compensation: bool = True
     sway_damping_ratio: float = 1.5
+    plant_seed: int | None = None
     viewer_rate_hz: float = 25.0
     resolver_budget_fraction: float = 0.25
 
@@ -333,14 +345,10 @@ class Chain:
         self.min_stiffness_bar = stability_stiffness_bar(
             self.built.model, [c.feedforward for c in self.controllers],
             np.zeros(n), self.built.p_agr_range_bar[:, 1])
-        needed = stability_stiffness_bar(
-            self.built.model, [c.feedforward for c in self.controllers], np.zeros(n),
-            np.array([3.0 * p.pressure_max_bar for p in self.built.profiles]))
-        self.warnings: tuple[str, ...] = tuple(
-            f"module {k + 1} needs P_agr >= {needed[k]:.1f} bar to stand without feedback "
-            f"(it carries the chain above), but its feed-forward model ends at "
-            f"{self.built.p_agr_range_bar[k, 1]:.1f} bar: expect slow settling or sway"
-            for k in range(n) if needed[k] > self.built.p_agr_range_bar[k, 1] + 1e-9)
+        # A chain its base modules cannot carry within their models is refused at load.
+        check_can_stand(self.built.model, [c.feedforward for c in self.controllers],
+                        self.built.p_agr_range_bar[:, 1])
+        self.warnings: tuple[str, ...] = ()
         start_stiffness = np.maximum(self.built.stiffness_bar, self.min_stiffness_bar)
         for ctrl, s in zip(self.controllers, start_stiffness, strict=True):
             ctrl.set_stiffness(float(s))
@@ -357,7 +365,8 @@ class Chain:
             adapters = self.hardware.adapters
         if adapters is None:
             self.sim: SimulatedChain | None = SimulatedChain(
-                self.built.model, physics_dt_s=1.0 / rates.physics_rate_hz, seed=seed,
+                _plant_model(self.built.model, config, options.plant_seed),
+                physics_dt_s=1.0 / rates.physics_rate_hz, seed=seed,
                 control_period_s=self.control_period_s)
             adapters = self.sim.adapters()
         else:
@@ -923,6 +932,15 @@ class _Settling:
 
 def _per_module(pressures_bar: np.ndarray) -> tuple[tuple[float, float, float], ...]:
     return tuple((float(p[0]), float(p[1]), float(p[2])) for p in pressures_bar)
+
+
+def _plant_model(nominal: ChainModel, config: ChainConfig, seed: int | None) -> ChainModel:
+    """The chain the ``sim`` twin simulates: the nominal one, or a plant drawn from ``seed``."""
+    if seed is None:
+        return nominal
+    payload = Payload(mass_kg=config.payload.mass_kg, offset_m=config.payload.offset_m)
+    return ChainModel(plant_profiles(nominal.profiles, seed), tool_offset_m=config.tool_offset_m,
+                      payload=payload)
 
 
 def _controller(ff, profile, stiffness_bar: float, gain_scale: float) -> FFvIController:

@@ -62,8 +62,11 @@ REGULATOR_DTYPE = np.dtype([
     ("working_max_bar", np.float64),
 ], align=True)
 #: Damping inside a mechanical stop, as a multiple of the joint damping (a stop is stiff:
-#: without it the tilt would ring against the stop).
-STOP_DAMPING_FACTOR = 20.0
+#: without it the tilt would ring against the stop). Bounded by the explicit integration:
+#: ``c dt / I`` must stay well below 2 for the lightest mode of a chain (about 1.3e-3 kg m^2,
+#: the smallest eigenvalue of a 10-module chain's mass matrix), so 3 x 0.3 N m s/rad at 1 kHz
+#: (20 x diverged as soon as the stops were reached).
+STOP_DAMPING_FACTOR = 3.0
 
 
 def joint_records(profiles: Sequence[ModuleProfile]) -> np.ndarray:

@@ -273,11 +273,17 @@ PNEUTRUNK = ModuleProfile(
     # x -24.4 / 16.6, y -21.2 / 20): one bellows pushing against two soft ones on one side,
     # two against one on the other. The PLC's "0, 120, 240 deg" is this pattern rotated.
     bellows_angles_deg=(90.0, 210.0, 330.0),
-    # In the module a bellows extends by about 62 mm over 0-5 bar, nearly linearly (a mildly
-    # concave cubic): the bench curve of eq. 4 (31 mm, convex) leaves the twin unable to reach
-    # the lab modules' tilt range at low aggregate pressure (data3.xlsx reaches +-16 deg at
-    # 3.6 bar). Fitted to Table 1's extremes; the 0 bar free length is eq. 4's 120 mm.
-    bellows=BellowsParams(free_length_coeffs_01mm=(0.7459, -11.1888, 161.616, 1200.0)),
+    # The real modules tilt about 5-8 deg per bar of pressure difference at every P_agr
+    # (data1..3: +-10 deg at 12 bar from (4.8, 3.6, 3.6) bar, +-17 deg at 3.6 bar) and
+    # saturate at the same tilts over many P_agr levels (data3: x -21..18 deg at 3.6, 6
+    # and 9 bar): a bellows in the module extends nearly linearly, 28 mm/bar effective
+    # (it bends as well as extends; eq. 4's bench curve gives 31 mm over 0-5 bar), and
+    # the joint's stops end the tilt. The stops sit where Table 1's extremes are met (the
+    # stop, 2000 N m/rad, lets about 1.5 deg through at 5 bar). 0 bar: eq. 4's 120 mm.
+    bellows=BellowsParams(free_length_coeffs_01mm=(0.0, 0.0, 280.0, 1200.0)),
+    tilt_limits_x_deg=(-23.0, 14.8),
+    tilt_limits_y_deg=(-19.8, 18.5),
+    stop_stiffness_nm_per_rad=2000.0,
 )
 
 _REGISTRY: dict[str, ModuleProfile] = {PNEUTRUNK.name: PNEUTRUNK}

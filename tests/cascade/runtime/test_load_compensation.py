@@ -7,8 +7,10 @@ import pinocchio as pin
 import pytest
 
 from pneutrunk.cascade.runtime.load_compensation import (
+    CannotStandError,
     CompensatedFeedForward,
     LoadCompensation,
+    check_can_stand,
     integral_gain_scale,
     stability_stiffness_bar,
 )
@@ -72,6 +74,26 @@ def test_long_chains_need_stiffer_bases(ff: FeedForward) -> None:
     levels = stability_stiffness_bar(chain, [ff] * 6, np.full(6, 3.6), np.full(6, 14.4))
     assert np.all(np.diff(levels) <= 1e-9) and levels[0] > levels[-1]
     assert levels[-1] == pytest.approx(3.6)
+
+
+@pytest.mark.parametrize("modules", [3, 7])
+def test_chains_the_model_range_carries_are_accepted(ff: FeedForward, modules: int) -> None:
+    check_can_stand(ChainModel([PNEUTRUNK] * modules), [ff] * modules,
+                    np.full(modules, ff.model.validity.p_agr_range_bar[1]))
+
+
+def test_a_chain_its_base_cannot_carry_is_refused_naming_module_and_p_agr(
+        ff: FeedForward) -> None:
+    chain = ChainModel([PNEUTRUNK] * 8)
+    needed = stability_stiffness_bar(chain, [ff] * 8, np.zeros(8), np.full(8, 15.0))
+    with pytest.raises(CannotStandError) as caught:
+        check_can_stand(chain, [ff] * 8, np.full(8, needed[0] - 0.5))
+    error = caught.value
+    assert error.module == 1 and error.needed_bar == pytest.approx(needed[0])
+    assert "module 1" in str(error) and f"{needed[0]:.1f} bar" in str(error)
+    assert "\n" not in str(error)
+    # With the range it needs, the same chain is accepted.
+    check_can_stand(chain, [ff] * 8, np.full(8, needed[0]))
 
 
 def test_integral_gain_scale_falls_with_carried_inertia() -> None:

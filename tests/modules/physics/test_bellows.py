@@ -51,7 +51,7 @@ def test_kernel_forces_match_the_reference_formulas():
     geometry = ModuleGeometry(PNEUTRUNK)
     rng = np.random.default_rng(3)
     for _ in range(10):
-        tilts = rng.uniform(-0.3, 0.3, size=(1, 2))
+        tilts = rng.uniform(-0.25, 0.25, size=(1, 2))  # inside the stops (no stop torque)
         pressure = rng.uniform(0, 5, size=(1, 3))
         tau = forces.static_torques(tilts, pressure)
         kin = geometry.kinematics(tilts[0, 0], tilts[0, 1])

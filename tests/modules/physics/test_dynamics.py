@@ -56,7 +56,8 @@ def test_dynamics_settle_to_the_static_equilibrium(single, statics):
 def test_random_pressure_sequences_stay_finite_and_inside_the_stops(pressure_sequence):
     chain = ChainModel([PNEUTRUNK])
     dyn = ChainDynamics(chain)
-    limits = PNEUTRUNK.tilt_limits_rad
+    # The stops are compliant (2000 N m/rad): full pressure presses about 1.5 deg into them.
+    limits = PNEUTRUNK.tilt_limits_rad + np.radians(2.5) * np.array([-1.0, 1.0])
     for pressures in pressure_sequence:
         dyn.set_setpoints(np.array([pressures]))
         for _ in range(10):
