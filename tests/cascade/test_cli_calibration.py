@@ -461,3 +461,98 @@ def test_ctrl_c_stops_cleanly_and_the_sweep_resumes(chain_1, tmp_path):
     assert json.loads(stdout)["resumed_from"] == kept
     np.testing.assert_array_equal(np.loadtxt(out, delimiter=",", skiprows=1)[:, 5],
                                   np.arange(27))
+
+
+# -- the sweep through a PLC link (the UDP text link to the PLC simulator, real datagrams) ----
+
+UDP_CHAIN = """name: udp_1
+module_count: 1
+module_defaults: {{profile: pneutrunk, stiffness_bar: 9.0}}
+adapter:
+  kind: udp
+  plc_address: 127.0.0.1
+  plc_port: {plc}
+  plc_reading_port: {reading}
+  pc_address: 127.0.0.1
+  pc_port: {pc}
+  scale_per_bar: 100
+rates: {{task_rate_hz: 50, control_rate_hz: 100, physics_rate_hz: 1000}}
+"""
+
+
+def _free_udp_ports() -> tuple[int, int]:
+    """A free pair (p, p + 1) for the PLC and a free port for the PC, on loopback."""
+    import socket
+
+    for _ in range(50):
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as a:
+            a.bind(("127.0.0.1", 0))
+            p = a.getsockname()[1]
+            try:
+                with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as b, \
+                        socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as c:
+                    b.bind(("127.0.0.1", p + 1))
+                    c.bind(("127.0.0.1", 0))
+                    return p, c.getsockname()[1]
+            except OSError:
+                continue
+    pytest.skip("no free pair of UDP ports on loopback")
+
+
+@pytest.fixture()
+def udp_plc(tmp_path):
+    """A simulated PLC speaking the lab's UDP link in a child process; yields (yaml, start)."""
+    import subprocess
+    import sys
+    import time
+
+    plc, pc = _free_udp_ports()
+    path = tmp_path / "udp_1.yaml"
+    path.write_text(UDP_CHAIN.format(plc=plc, reading=plc + 1, pc=pc))
+    children = []
+
+    def start(*knobs: str) -> subprocess.Popen:
+        child = subprocess.Popen([sys.executable, "-m", "pneutrunk.cascade", "plc-sim",
+                                  str(path), "--protocol", "udp", "--port", str(plc),
+                                  "--pc-port", str(pc), *knobs],
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        children.append(child)
+        time.sleep(3.0)     # imports and the twin's first step
+        assert child.poll() is None, child.stderr.read()
+        return child
+
+    yield path, start
+    for child in children:
+        if child.poll() is None:
+            child.terminate()
+            child.communicate(timeout=30)
+
+
+def test_sweep_through_the_udp_link_to_a_plc(udp_plc, tmp_path):
+    path, start = udp_plc
+    start()
+    out = tmp_path / "cloud.csv"
+    proc = _sweep_cli("--config", str(path), "--module", "1", "--step-bar", "4.8", "--samples",
+                      "5", "--ramp-bar-per-s", "4", "-o", str(out), "--json")
+    stdout, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 0, stderr
+    assert json.loads(stdout)["points"] == 8
+    data = np.loadtxt(out, delimiter=",", skiprows=1)
+    # P1 alone tilts +x, P2 alone -x/+y (the twin behind the link).
+    assert data[1, 0] > 10 and data[2, 0] < -10 and data[2, 1] > 10
+
+
+def test_a_plc_that_stops_answering_vents_and_stops_the_sweep(udp_plc, tmp_path):
+    path, start = udp_plc
+    start("--exit-after-s", "12")
+    out = tmp_path / "cloud.csv"
+    proc = _sweep_cli("--config", str(path), "--module", "1", "--step-bar", "2.4", "--samples",
+                      "5", "--ramp-bar-per-s", "4", "-o", str(out), "--json")
+    _, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 1
+    line = stderr.strip().splitlines()[-1]
+    assert "fault at point" in line and "vented and stopped" in line and "watchdog" in line
+    kept = _rows(out)
+    assert 1 <= kept < 27 and f"{kept} point(s) kept" in line
+    np.testing.assert_array_equal(np.loadtxt(out, delimiter=",", skiprows=1,
+                                             ndmin=2)[:, 5], np.arange(kept))
