@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -214,9 +215,11 @@ class ResolverQP:
     Args:
         module_count: Number of modules ``N``.
         settings: OSQP settings.
+        clock: The clock of deadlines [s].
     """
 
-    def __init__(self, module_count: int, settings: QPSettings | None = None) -> None:
+    def __init__(self, module_count: int, settings: QPSettings | None = None,
+                 clock: Callable[[], float] = time.perf_counter) -> None:
         settings = settings or QPSettings()
         self.settings = settings
         n = module_count
@@ -263,6 +266,7 @@ class ResolverQP:
         self._zero_dual = np.zeros(2 * nx)
         self._max_iter = settings.max_iter
         self._deadline_s = math.inf
+        self._clock = clock
         self._multipliers = np.zeros(2 * nx)
         self._active_x = np.zeros(nx)
         self._rows = np.zeros(2 * nx)
@@ -375,7 +379,7 @@ class ResolverQP:
         status.
 
         Args:
-            deadline_s: ``time.perf_counter()`` value by which to be done: OSQP's iteration
+            deadline_s: Time of the clock by which to be done: OSQP's iteration
                 cap is lowered to what the time left allows at the measured time per ADMM
                 iteration (at least 25 iterations; OSQP itself has no time limit in this
                 build).
@@ -438,6 +442,8 @@ class ResolverQP:
         x[nt:] = 0.0
         signs = np.zeros(2 * nx)
         for _ in range(rounds):
+            if self._clock() >= self._deadline_s:
+                return None   # OSQP at its least iterations gives a usable step sooner
             rows = self._row_values(x)
             tol = 1e-9 * (1.0 + np.abs(rows))
             held = signs.copy()
@@ -480,7 +486,7 @@ class ResolverQP:
         """ADMM iterations allowed before the deadline of the current solve."""
         if self._deadline_s == math.inf:
             return self.settings.max_iter
-        left_s = self._deadline_s - time.perf_counter()
+        left_s = self._deadline_s - self._clock()
         allowed = int(left_s / self.admm_iteration_s) if left_s > 0.0 else 0
         return min(self.settings.max_iter, max(_MIN_ADMM_ITERATIONS, allowed))
 
@@ -500,11 +506,11 @@ class ResolverQP:
             self._matrices_changed = False
         else:
             self._solver.update(q=a.gradient, l=a.lower, u=a.upper)
-        started_s = time.perf_counter()
+        started_s = self._clock()
         result = self._solver.solve(raise_error=False)
         iterations = result.info.iter
         if iterations >= 10:   # long enough to time the iterations, not the set-up
-            per_iteration_s = (time.perf_counter() - started_s) / iterations
+            per_iteration_s = (self._clock() - started_s) / iterations
             self.admm_iteration_s += 0.2 * (per_iteration_s - self.admm_iteration_s)
         self.solves += 1
         self._solved_since_reset = True

@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -151,9 +152,13 @@ class Resolver:
         chain: The chain (from :func:`pneutrunk.cascade.model.build_chain`); weights, limits and
             tolerances come from ``chain.config.resolver``.
         qp_settings: OSQP settings.
+        clock: The clock of the time budget [s] (default the wall clock,
+            ``time.perf_counter``; ``time.thread_time`` measures the solver's own CPU time,
+            for benchmarks on a machine shared with other work).
     """
 
-    def __init__(self, chain: BuiltChain, qp_settings: QPSettings | None = None) -> None:
+    def __init__(self, chain: BuiltChain, qp_settings: QPSettings | None = None,
+                 clock: Callable[[], float] = time.perf_counter) -> None:
         self.chain = chain
         cfg = chain.config.resolver
         self.settings = cfg
@@ -168,7 +173,8 @@ class Resolver:
         self._regions = ChainRegions(chain.tilt_regions)
         lim = cfg.limits
         self.load = LoadRule(chain, self.ff, math.radians(lim.max_gravity_sag_deg))
-        self.qp = ResolverQP(n, qp_settings or QPSettings())
+        self.clock = clock
+        self.qp = ResolverQP(n, qp_settings or QPSettings(), clock=clock)
         self._tilt_lower_rad = chain.tilt_limits_rad[:, :, 0].copy()
         self._tilt_upper_rad = chain.tilt_limits_rad[:, :, 1].copy()
         self._stiffness_lower_bar = chain.p_agr_range_bar[:, 0].copy()
@@ -405,9 +411,10 @@ class Resolver:
                 budget is not a positive number.
         """
         started_s = time.perf_counter()
+        budget_start_s = self.clock()
         if budget_s is not None and not (budget_s > 0.0 and math.isfinite(budget_s)):
             raise GoalError(f"budget_s must be a positive number of seconds, got {budget_s}")
-        deadline_s = math.inf if budget_s is None else started_s + budget_s
+        deadline_s = math.inf if budget_s is None else budget_start_s + budget_s
         n = self.module_count
         frame = self._frame(goal.frame)
         preferred = self._preferred_stiffness(goal)
@@ -487,7 +494,7 @@ class Resolver:
                 if carried is None or merit < carried.merit:
                     carried = _LocalMinimum(merit, current, pos_err, ori_err, stiffness_floor)
             stuck = (load_ok and stalls >= 4) or damping.exhausted or load_stalls >= _LOAD_STALLS
-            out_of_time = time.perf_counter() >= deadline_s
+            out_of_time = self.clock() >= deadline_s
             if (load_ok and met) or iterations >= max_iter or stuck:
                 near = self._near(pos_err, ori_err) or (
                     best is not None and self._near(best.position_error_m,
@@ -618,7 +625,7 @@ class Resolver:
             goal: The goal error linearised there.
             stiffness_floor: ``(N,)`` lowest ``P_agr`` allowed [bar].
             mu: Levenberg-Marquardt damping.
-            deadline_s: ``time.perf_counter()`` by which the QP must be solved.
+            deadline_s: Time of :attr:`clock` by which the QP must be solved.
 
         Returns:
             The next feasible iterate and the merit decrease the linear model predicts for
@@ -644,11 +651,12 @@ class Resolver:
             # Clip into the boxes and check every pressure against the model in one pass.
             if self._clip_step(iterate, solution, stiffness_floor, proposal) <= 0.0:
                 break
-            if tightenings < _TIGHTENINGS:
+            if tightenings < _TIGHTENINGS and self.clock() < deadline_s:
                 # The linearisation let these pressures slip out: tighten their rows.
                 margin += np.where(violation > 0.0, violation * 1.5 + 1e-6, 0.0)
-            else:
+            else:   # out of tightenings or of time: halve the step until feasible
                 proposal = self._backtrack(iterate, proposal)
+                break
         dq = (proposal.tilts - iterate.tilts).reshape(-1)
         # Merit decrease the undamped Gauss-Newton model predicts for the taken step
         # (the tilt block minus the damping and regularisation is J_w^T J_w + w_post^2 I).
