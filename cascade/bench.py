@@ -67,12 +67,15 @@ class MinkSettings:
     """
 
     lm_damping: float = 1e-6
-    solver_damping: float = 1e-12
-    limit_gain: float = 0.95
+    solver_damping: float = 1e-6
+    limit_gain: float = 1.0
     solver: str = "daqp"
 
 
-#: mink's best settings found by ``benchmarks/bench_resolver.py --tune-mink`` (seed 1).
+#: mink's best settings found by ``benchmarks/bench_resolver.py --tune-mink`` (N = 10, 20
+#: goals of seed 1, every setting converged on all): lm_damping 1e-6, solver damping 1e-6,
+#: limit gain 1 (3.4 ms median there; the next best, solver damping 1e-12, 9.2 ms; gain
+#: 0.95 stops steps short of a limit: 10.7 ms).
 MINK_SETTINGS = MinkSettings()
 
 
@@ -376,6 +379,37 @@ def bench_size(n: int, goals: int = 40, seed: int = 0, warmup: int = 3,
         **{k: v for k, v in figures.items() if k in _ROW_FIELDS},
         speedup_median=figures["pink_solve_ms_median"] / median,
         mink_speedup_median=figures["mink_solve_ms_median"] / median)
+
+
+def tune_mink(n: int = 10, goals: int = 20, seed: int = 1) -> list[dict]:
+    """The median time to convergence of mink for each setting of the grid, fastest first.
+
+    On goals of ``seed`` (not the benchmark's seed 0), the same frame and tolerances; a
+    setting that does not converge on every goal is listed but ranked last.
+    """
+    import itertools
+
+    chain = build_chain(ChainConfig(name=f"tune_{n}", module_count=n))
+    resolver = Resolver(chain)
+    cfg = chain.config.resolver
+    frame = f"m{n}_upper"
+    tol_p, tol_o = cfg.position_tolerance_mm * 1e-3, math.radians(cfg.orientation_tolerance_deg)
+    targets = _goals(resolver, frame, goals, seed)
+    rows = []
+    for lm, damping, gain in itertools.product((0.0, 1e-6, 1e-3), (1e-12, 1e-6), (0.95, 1.0)):
+        settings = MinkSettings(lm_damping=lm, solver_damping=damping, limit_gain=gain)
+        ik = MinkIK(chain, frame, cfg.weights.position_per_m, cfg.weights.orientation_per_rad,
+                    tol_p, tol_o, settings)
+        ik.solve(targets[0])
+        times, converged = [], 0
+        for target in targets:
+            t0 = time.perf_counter()
+            err_p, err_o, _ = ik.solve(target)
+            times.append(time.perf_counter() - t0)
+            converged += err_p <= tol_p and err_o <= tol_o
+        rows.append({**asdict(settings), "solve_ms_median": float(np.median(times) * 1e3),
+                     "converged": converged / len(targets)})
+    return sorted(rows, key=lambda r: (r["converged"] < 1.0, r["solve_ms_median"]))
 
 
 def run(sizes: Sequence[int] = (3, 10, 20), goals: int = 40, seed: int = 0,
