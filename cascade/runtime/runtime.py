@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import concurrent.futures
 import dataclasses
+import gc
 import importlib.metadata
 import math
 import time
@@ -433,6 +434,18 @@ class Chain:
         self.resolver.solve(PoseGoal.from_se3(self.tip_pose(self.reference_tilts_rad)),
                             initial_tilts_rad=self.reference_tilts_rad,
                             initial_stiffness_bar=self.stiffness_target_bar)
+        if self.sim is None:
+            # A full garbage collection scans every object built so far (Numba, Pinocchio,
+            # asyncua: a 250-350 ms pause here, at the 70th cycle of the UDP demo, which
+            # tripped the 0.1 s watchdog). Collect once now and freeze what exists, so the
+            # collector only ever scans what the loop allocates (CPython's gc.freeze).
+            gc.collect()
+            gc.freeze()
+        # Everything else first: once a module is active its watchdog runs (0.1 s on hardware).
+        self.task_resolver = TaskResolver(
+            self.resolver, self.resolver_budget_s,
+            wait_s=self.resolver_budget_s if self.realtime else None)
+        self._update_load_compensation()
         try:
             for m in self.modules:
                 m.configure()
@@ -442,10 +455,6 @@ class Chain:
             self.close(f"error: {type(exc).__name__}: {exc}")
             raise
         self._started = True
-        self.task_resolver = TaskResolver(
-            self.resolver, self.resolver_budget_s,
-            wait_s=self.resolver_budget_s if self.realtime else None)
-        self._update_load_compensation()
         self._wall_start = time.perf_counter()
 
     def close(self, reason: str = "completed") -> None:
