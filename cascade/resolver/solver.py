@@ -239,7 +239,8 @@ class Resolver:
         self._pressure_lower_bar, self._pressure_upper_bar = lower, upper
         self._band = band_records(self._tilt_lower_rad, self._tilt_upper_rad,
                                   self._stiffness_upper_bar, lower, upper)
-        self._limits = self._limits._replace(band=self._band)
+        self._limits = StepLimits(self._band, self._limits.max_tilt_step_rad,
+                                  self._limits.max_stiffness_step_bar)
 
     def minimum_stiffness_bar(self, tilts_rad: np.ndarray) -> np.ndarray:
         """Load-dependent minimum ``P_agr`` ``(N,)`` at the given tilts [bar].
