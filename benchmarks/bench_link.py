@@ -47,6 +47,7 @@ def _run_loop(adapters, duration_s: float, after_cycle=None) -> dict:
     round_trip = np.empty(cycles)
     jitter = np.empty(cycles)
     missed = errors = 0
+    kinds: dict[str, int] = {}
     start = time.perf_counter() + PERIOD_S
     try:
         for k in range(cycles):
@@ -60,8 +61,10 @@ def _run_loop(adapters, duration_s: float, after_cycle=None) -> dict:
                     a.read()
                 for a in adapters:
                     a.write(setpoint)
-            except Exception:   # noqa: BLE001 - counted: the benchmark measures, never stops
+            except Exception as exc:   # noqa: BLE001 - counted: the benchmark never stops
                 errors += 1
+                kind = str(exc).split(": ", 1)[-1][:60]
+                kinds[kind] = kinds.get(kind, 0) + 1
             t1 = time.perf_counter()
             round_trip[k] = t1 - t0
             jitter[k] = t0 - due
@@ -75,7 +78,8 @@ def _run_loop(adapters, duration_s: float, after_cycle=None) -> dict:
             if close is not None:
                 close()
     return {"cycles": cycles, "round_trip": _stats_ms(round_trip),
-            "missed_deadlines": missed, "errors": errors, "jitter": _stats_ms(jitter)}
+            "missed_deadlines": missed, "errors": errors, "jitter": _stats_ms(jitter),
+            "error_kinds": dict(sorted(kinds.items(), key=lambda kv: -kv[1])[:3])}
 
 
 def bench(adapter: str, duration_s: float, config_path: Path) -> dict:
@@ -126,6 +130,9 @@ def main() -> None:
         print(f"{name:8} {rt['median_ms']:10.3f} {rt['p99_ms']:8.3f} {rt['max_ms']:8.3f} "
               f"{r['missed_deadlines']:7d} {r['errors']:7d} {jit['p99_ms']:8.3f} "
               f"{jit['max_ms']:8.3f}")
+    for name, r in results.items():
+        for kind, count in r["error_kinds"].items():
+            print(f"{name}: {count} x {kind}")
 
 
 if __name__ == "__main__":

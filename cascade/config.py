@@ -159,6 +159,8 @@ class OpcUaAdapterConfig(BaseModel):
         slot_count: Module slots the PLC serves.
         request_timeout_s: Longest wait for one Read or Write [s].
         connect_timeout_s: Longest wait for connecting [s].
+        prefetch_read: Send each cycle's Read right after the previous Write (readings up
+            to one control period older, no round trip inside the cycle).
     """
 
     model_config = _STRICT
@@ -172,6 +174,7 @@ class OpcUaAdapterConfig(BaseModel):
     slot_count: int = Field(default=7, ge=1, le=200)
     request_timeout_s: float = Field(default=0.05, gt=0.0, le=10.0)
     connect_timeout_s: float = Field(default=15.0, gt=0.0, le=120.0)
+    prefetch_read: bool = True
 
 
 class UdpAdapterConfig(BaseModel):

@@ -130,6 +130,7 @@ def opcua_settings(cfg: OpcUaAdapterConfig) -> OpcUaSettings:
     return OpcUaSettings(
         endpoint=cfg.endpoint, security=security, namespace_uri=cfg.namespace_uri,
         nodes=OpcUaNodeMap(**cfg.nodes.model_dump()), slot_count=cfg.slot_count,
-        request_timeout_s=cfg.request_timeout_s, connect_timeout_s=cfg.connect_timeout_s)
+        request_timeout_s=cfg.request_timeout_s, connect_timeout_s=cfg.connect_timeout_s,
+        prefetch_read=cfg.prefetch_read)
 
 

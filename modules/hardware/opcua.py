@@ -149,6 +149,9 @@ class OpcUaSettings:
         request_timeout_s: Longest wait for one Read or Write [s].
         connect_timeout_s: Longest wait for connecting [s].
         reconnect_interval_s: Pause between reconnect attempts after a drop [s].
+        prefetch_read: Send the next cycle's Read right after each Write, so the loop only
+            collects it (readings up to one control period older; the cycle does not wait
+            for a round trip).
     """
 
     endpoint: str
@@ -159,6 +162,7 @@ class OpcUaSettings:
     request_timeout_s: float = 0.05
     connect_timeout_s: float = 15.0
     reconnect_interval_s: float = 1.0
+    prefetch_read: bool = True
 
 
 class _EventLoopThread:
@@ -233,6 +237,7 @@ class OpcUaLink(ChainLink):
         self._session: _Session | None = None
         self._reconnecting: concurrent.futures.Future | None = None
         self._pending_write: tuple[concurrent.futures.Future, list] | None = None
+        self._prefetch: tuple[concurrent.futures.Future, _Session, float] | None = None
         self.reconnects = 0
 
     # -- ChainLink hooks ---------------------------------------------------------------------
@@ -250,6 +255,9 @@ class OpcUaLink(ChainLink):
             self._reconnecting.cancel()
             self._reconnecting = None
         self._check_pending_write()   # let the last setpoints (a safe state) arrive
+        if self._prefetch is not None:
+            self._prefetch[0].cancel()
+            self._prefetch = None
         session, self._session = self._session, None
         if session is not None:
             try:
@@ -260,17 +268,32 @@ class OpcUaLink(ChainLink):
         self._loop = None
 
     def exchange_read(self) -> LinkSnapshot:
-        """One Read of every slot's tilts and readbacks."""
+        """One Read of every slot's tilts and readbacks.
+
+        With :attr:`OpcUaSettings.prefetch_read` the Read was already sent right after the
+        previous cycle's Write and is only collected here (its values are those of the
+        PLC's task cycle after that Write, up to one control period older than a Read sent
+        now); otherwise it is sent and waited for now.
+        """
         self._check_pending_write()
         session = self._live_session()
         used, n = self.used_slots, len(self.used_slots)
+        prefetched, self._prefetch = self._prefetch, None
         try:
-            values = self._loop.run(session.client.read_attributes(session.read_nodes),
-                                    self.settings.request_timeout_s)
+            if prefetched is not None and prefetched[1] is session:
+                future, _, issued_s = prefetched
+                try:
+                    values = future.result(self.settings.request_timeout_s)
+                except concurrent.futures.TimeoutError:
+                    future.cancel()
+                    raise
+            else:
+                issued_s = self.now_s()
+                values = self._loop.run(session.client.read_attributes(session.read_nodes),
+                                        self.settings.request_timeout_s)
         except Exception as exc:   # noqa: BLE001 - asyncua raises many kinds on a lost link
             self._dropped(exc)
             raise CommunicationError(self.name, f"read failed: {_describe(exc)}") from exc
-        now = self.now_s()
         numbers = np.empty(len(values))
         for i, dv in enumerate(values):
             if dv.StatusCode is not None and not dv.StatusCode.is_good():
@@ -285,7 +308,7 @@ class OpcUaLink(ChainLink):
         pressures = np.full((self.slot_count, 3), np.nan)
         tilts[list(used)] = np.radians(numbers[:2 * n].reshape(2, n).T)
         pressures[list(used)] = numbers[2 * n:].reshape(n, 3)
-        return LinkSnapshot(now, tilts, pressures)
+        return LinkSnapshot(issued_s, tilts, pressures)
 
     def exchange_write(self, setpoints_bar: np.ndarray, mask: np.ndarray) -> None:
         """One Write of the setpoints of the masked slots, not waited for.
@@ -309,6 +332,9 @@ class OpcUaLink(ChainLink):
                                                       ua.VariantType.Float)))
         future = self._loop.submit(session.client.write_values(nodes, values, False))
         self._pending_write = (future, nodes)
+        if self.settings.prefetch_read and self._prefetch is None:
+            self._prefetch = (self._loop.submit(session.client.read_attributes(
+                session.read_nodes)), session, self.now_s())
 
     def _check_pending_write(self) -> None:
         """Record in :attr:`write_error` how the previous Write ended (waits if still open)."""
