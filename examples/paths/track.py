@@ -6,7 +6,10 @@ cycle, (a) as the runtime follows it by default and (b) with the reference lead 
 another path (``training_triangle.yaml``: the tip's lag behind the reference there); and the
 circle streamed to ``command_pose`` at the task rate (50 Hz) against ``follow()``.
 
-Run: ``python examples/paths/track.py [--json]`` (a few minutes on the twin).
+The twin runs a plant drawn from the profiles with ``--plant-seed`` (DESIGN 3.3a: the
+controller side keeps the nominal profile and the calibrated model; ``-1``: the nominal twin).
+
+Run: ``python examples/paths/track.py [--plant-seed 1] [--json]`` (minutes on the twin).
 """
 
 from __future__ import annotations
@@ -41,9 +44,15 @@ def _planned(chain: Chain, spec):  # noqa: ANN001, ANN202
     return again
 
 
-def follow(modules: int, name: str, lead_s: float = 0.0):  # noqa: ANN201 - a FollowOutcome
+def _options(plant_seed: int, lead_s: float = 0.0) -> RuntimeOptions:
+    return RuntimeOptions(reference_lead_s=lead_s,
+                          plant_seed=None if plant_seed < 0 else plant_seed)
+
+
+def follow(modules: int, name: str, plant_seed: int,
+           lead_s: float = 0.0):  # noqa: ANN201 - a FollowOutcome
     """Follow one example path on a fresh twin chain."""
-    options = RuntimeOptions(reference_lead_s=lead_s)
+    options = _options(plant_seed, lead_s)
     with Chain(ChainConfig(name=f"chain_{modules}", module_count=modules),
                options=options) as chain:
         chain.home()
@@ -51,9 +60,10 @@ def follow(modules: int, name: str, lead_s: float = 0.0):  # noqa: ANN201 - a Fo
         return chain.follow(planned.reference)
 
 
-def streamed(modules: int, name: str) -> tuple[float, float]:
+def streamed(modules: int, name: str, plant_seed: int) -> tuple[float, float]:
     """Stream one example path to ``command_pose`` at the task rate on a fresh twin chain."""
-    with Chain(ChainConfig(name=f"chain_{modules}", module_count=modules)) as chain:
+    with Chain(ChainConfig(name=f"chain_{modules}", module_count=modules),
+               options=_options(plant_seed)) as chain:
         chain.home()
         planned = _planned(chain, load_path(HERE / name))
         return stream(chain, planned.reference)
@@ -64,20 +74,22 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--modules", type=int, nargs="+", default=[3, 6])
+    parser.add_argument("--plant-seed", type=int, default=1)
     args = parser.parse_args()
+    seed = args.plant_seed
     rows = []
     for n in args.modules:
-        lead = tracking_lag_s(follow(n, TRAINING))
+        lead = tracking_lag_s(follow(n, TRAINING, seed))
         for name in EVALUATED:
-            plain, led = follow(n, name), follow(n, name, lead)
-            row = {"modules": n, "path": name, "lead_s": round(lead, 3),
+            plain, led = follow(n, name, seed), follow(n, name, seed, lead)
+            row = {"modules": n, "path": name, "plant_seed": seed, "lead_s": round(lead, 3),
                    "rms_mm": round(plain.tracking_rms_mm, 3),
                    "max_mm": round(plain.tracking_max_mm, 3),
                    "rms_lead_mm": round(led.tracking_rms_mm, 3),
                    "max_lead_mm": round(led.tracking_max_mm, 3),
                    "peak_tip_speed_mm_s": round(plain.peak_tip_speed_mm_s, 2)}
             if name.startswith("circle"):
-                rms, worst = streamed(n, name)
+                rms, worst = streamed(n, name, seed)
                 row.update(stream_rms_mm=round(rms, 3), stream_max_mm=round(worst, 3),
                            stream_over_follow=round(rms / plain.tracking_rms_mm, 3))
             rows.append(row)
