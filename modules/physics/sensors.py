@@ -20,9 +20,11 @@ class TiltSensor:
         self.rng = rng if rng is not None else np.random.default_rng()
 
     def measure_deg(self, tilt_deg: np.ndarray) -> np.ndarray:
-        """Return the measured tilt for the true tilt ``tilt_deg`` (any shape) [deg]."""
+        """Return the measured tilt for the true tilt ``tilt_deg`` (``(..., 2)``: x, y) [deg]."""
         p = self.params
         tilt = np.asarray(tilt_deg, dtype=float)
+        if p.bias_x_deg or p.bias_y_deg:
+            tilt = tilt + np.array([p.bias_x_deg, p.bias_y_deg])  # last axis is (x, y)
         if p.noise_std_deg > 0:
             tilt = tilt + self.rng.normal(0.0, p.noise_std_deg, size=tilt.shape)
         reading = np.clip(p.gain * tilt + p.offset, p.reading_min, p.reading_max)

@@ -154,6 +154,9 @@ class TiltSensorParams:
         reading_max: Upper saturation of the reading.
         noise_std_deg: White noise on the tilt [deg].
         quantisation_deg: ADC step in tilt [deg].
+        bias_x_deg: Zero error of the x potentiometer, what it reports at zero true tilt
+            beyond its calibration [deg] (identified from a cloud's zero-pressure rest).
+        bias_y_deg: The same for y [deg].
     """
 
     gain: float = 0.98
@@ -162,6 +165,8 @@ class TiltSensorParams:
     reading_max: float = 130.0
     noise_std_deg: float = 0.05
     quantisation_deg: float = 0.05
+    bias_x_deg: float = 0.0
+    bias_y_deg: float = 0.0
 
     def __post_init__(self) -> None:
         _validate_all_finite(self, "sensor.")

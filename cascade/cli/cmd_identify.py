@@ -1,0 +1,84 @@
+"""``cascade identify``: fit a module profile's static parameters to a measured point cloud."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from pneutrunk.cascade.cli import Subcommands
+from pneutrunk.cascade.cli.output import format_table, print_json
+
+
+def register(subparsers: Subcommands) -> None:
+    """Add ``identify``."""
+    parser = subparsers.add_parser(
+        "identify", help="identify a module profile from a measured point cloud",
+        description="Fit the twin's static parameters (free-length curve, effective area, "
+                    "bending stiffness, bellows order and pattern rotation, sensor zero "
+                    "errors) to one module's cloud through the twin's own equilibrium "
+                    "solver (scipy.optimize.least_squares), and write a profile YAML that "
+                    "--profile-file and 'profile:' accept. Reports the RMS tilt error beside "
+                    "the black-box floor (a 5th-order polynomial on the same points).")
+    parser.add_argument("cloud", help="point cloud (.csv or .xlsx)")
+    parser.add_argument("-o", "--output", required=True, type=Path, help="profile YAML to write")
+    parser.add_argument("--columns", default="alpha_x_deg,alpha_y_deg,p1_bar,p2_bar,p3_bar",
+                        help="the file's columns in order; the lab's files: "
+                             "p1_bar,p2_bar,p3_bar,alpha_x_deg,alpha_y_deg,skip")
+    parser.add_argument("--drop-invalid", action="store_true",
+                        help="drop invalid rows (each is reported) instead of failing")
+    parser.add_argument("--base", default="pneutrunk", help="built-in profile to start from")
+    parser.add_argument("--name", default=None, help="name of the identified profile "
+                                                     "(default: the output file's stem)")
+    parser.add_argument("--fit-points", type=int, default=400,
+                        help="largest subsample the optimiser uses")
+    parser.add_argument("--max-evaluations", type=int, default=60,
+                        help="budget of the optimiser (function evaluations)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.set_defaults(func=run_identify)
+
+
+def run_identify(args: argparse.Namespace) -> int:
+    """Run ``cascade identify``; writes nothing unless the fit succeeded."""
+    import yaml
+
+    from pneutrunk.modules.calibration.pointcloud import load_point_cloud
+    from pneutrunk.modules.errors import InvalidInputError
+    from pneutrunk.modules.profile.parameters import get_profile
+    from pneutrunk.modules.twin.identify import (
+        IdentifySettings,
+        identify_static,
+        profile_overrides,
+    )
+
+    if args.fit_points < 20 or args.max_evaluations < 5:
+        raise InvalidInputError("--fit-points/--max-evaluations", "need >= 20 points and >= 5 "
+                                "evaluations")
+    cloud = load_point_cloud(args.cloud, args.columns, drop_invalid=args.drop_invalid)
+    base = get_profile(args.base)
+    name = args.name or args.output.stem
+    settings = IdentifySettings(max_fit_points=args.fit_points,
+                                max_evaluations=args.max_evaluations)
+    result = identify_static(cloud.pressures_bar, cloud.tilts_deg, Path(cloud.source).name,
+                             base, name, settings)
+    header = (f"# Identified by 'cascade identify' from {Path(cloud.source).name} "
+              f"(sha256 {cloud.sha256[:16]}...): static map RMS {result.rms_deg:.3f} deg on "
+              f"{result.points} points (|alpha| <= 10 deg, P_agr 3.6-12 bar), 5th-order "
+              f"polynomial floor {result.floor_rms_deg:.3f} deg\n")
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    args.output.write_text(header + yaml.safe_dump(profile_overrides(result, args.base),
+                                                   sort_keys=False))
+    summary = {"output": str(args.output), "profile": name, "points": result.points,
+               "fit_points": result.fit_points, "rms_deg": result.rms_deg,
+               "floor_rms_deg": result.floor_rms_deg, "ratio_to_floor": result.ratio_to_floor,
+               "base_rms_deg": result.base_rms_deg, "evaluations": result.evaluations,
+               "parameters": result.parameters}
+    if args.json:
+        print_json(summary)
+    else:
+        rows = [(k, f"{v:.4g}") for k, v in result.parameters.items()]
+        rows += [("RMS [deg]", f"{result.rms_deg:.3f}"),
+                 ("polynomial floor [deg]", f"{result.floor_rms_deg:.3f}"),
+                 ("ratio to floor", f"{result.ratio_to_floor:.2f}")]
+        print(format_table(("parameter", "value"), rows))
+        print(f"\nwrote {args.output}")
+    return 0
