@@ -45,11 +45,18 @@ def test_provenance_names_the_pipeline(shipped):
 
 
 def test_regenerated_validity_matches(shipped, regenerated):
-    assert regenerated.validity == shipped.validity
-    # Honest validity: the twin reaches every tilt of the box only at mid stiffness (at 15 bar
-    # all bellows are at 5 bar: zero tilt only), and the paper's 9 +- 1.5 band lies inside.
+    new, old = regenerated.validity, shipped.validity
+    assert (new.p_agr_range_bar, new.tilt_x_range_deg, new.tilt_y_range_deg) == \
+        (old.p_agr_range_bar, old.tilt_x_range_deg, old.tilt_y_range_deg)
+    # The region is the cloud's hull (float arithmetic): the same to round-off [deg].
+    assert old.region is not None and new.region is not None
+    np.testing.assert_array_equal(new.region.levels_bar, old.region.levels_bar)
+    np.testing.assert_allclose(new.region.support_deg, old.region.support_deg, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(new.region.centre_deg, old.region.centre_deg, rtol=0, atol=1e-6)
+    # Honest validity: the region of each level is what the sweep reached (at 15 bar all
+    # bellows are at 5 bar: zero tilt only), and the paper's 9 +- 1.5 band lies inside.
     lo, hi = shipped.validity.p_agr_range_bar
-    assert 3.6 < lo <= 7.5 and 10.5 <= hi < 13.5
+    assert 3.6 <= lo <= 7.5 and 10.5 <= hi < 15.0
 
 
 def test_regenerated_pressures_match(shipped, regenerated):
