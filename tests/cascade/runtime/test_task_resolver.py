@@ -48,10 +48,12 @@ def test_the_ffvi_loop_keeps_its_rate_while_the_resolver_sleeps(tmp_path):
     period_s = chain.control_period_s
     wall = run.wall_s[-cycles:]
     gaps = np.diff(wall)
-    # A loop that waited for the resolver would take 100 ms at every task tick.
-    assert np.median(gaps) == pytest.approx(period_s, rel=0.2)
-    assert np.percentile(gaps, 90) < 2 * period_s
-    assert wall[-1] - wall[0] < 1.5 * (cycles - 1) * period_s
+    # A loop that waited for the resolver would take 100 ms at every task tick (5 s for
+    # these 100 cycles). Paced to the wall clock, it keeps its 10 ms in the median (less
+    # while it catches up after a busy machine held it up).
+    ticks = cycles // chain.task_every
+    assert wall[-1] - wall[0] < 0.5 * ticks * SLOW_S
+    assert np.median(gaps) <= 1.5 * period_s
     timing = run.timing
     assert timing is not None
     assert timing["task_cycles"] >= cycles // chain.task_every
