@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields
+from pathlib import Path
 
 import numpy as np
 
@@ -292,19 +293,26 @@ PNEUTRUNK = ModuleProfile(
 )
 
 _REGISTRY: dict[str, ModuleProfile] = {PNEUTRUNK.name: PNEUTRUNK}
+#: Shipped profiles identified from measured clouds (``cascade identify``), one YAML each.
+IDENTIFIED_DIR = Path(__file__).parent / "data"
 
 
 def available_profiles() -> tuple[str, ...]:
-    """Names of the registered module profiles."""
-    return tuple(sorted(_REGISTRY))
+    """Names of the registered module profiles (built in and shipped identified ones)."""
+    shipped = {f.stem for f in IDENTIFIED_DIR.glob("*.yaml")} if IDENTIFIED_DIR.is_dir() else set()
+    return tuple(sorted(set(_REGISTRY) | shipped))
 
 
 def get_profile(name: str) -> ModuleProfile:
-    """Look a registered module profile up by name.
+    """Look a registered module profile up by name (a shipped YAML is read on first use).
 
     Raises:
         UnknownProfileError: If ``name`` is not registered (the message lists the valid ones).
     """
+    if name not in _REGISTRY and (IDENTIFIED_DIR / f"{name}.yaml").is_file():
+        from pneutrunk.modules.profile.yaml_io import load_profile  # reads this module
+
+        _REGISTRY[name] = load_profile(IDENTIFIED_DIR / f"{name}.yaml")
     try:
         return _REGISTRY[name]
     except KeyError:
