@@ -151,7 +151,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     from pneutrunk.planners.errors import PlannerError
 
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as stop:   # --help, --version, or a bad argument (its line printed)
+        return int(stop.code or EXIT_OK)
     if args.command is None:  # bare `cascade`: say what there is
         parser.print_help()
         return EXIT_OK

@@ -93,15 +93,12 @@ def test_bare_cascade_prints_help(capsys) -> None:
 
 
 def test_version(capsys) -> None:
-    with pytest.raises(SystemExit) as stop:
-        main(["--version"])
-    assert stop.value.code == 0
+    assert main(["--version"]) == 0
     assert re.fullmatch(r"cascade \S+\n", capsys.readouterr().out)
 
 
 def test_help_states_defaults(capsys) -> None:
-    with pytest.raises(SystemExit):
-        main(["run", "--help"])
+    assert main(["run", "--help"]) == 0
     assert "(default: 15.0)" in capsys.readouterr().out   # --timeout-s
 
 
@@ -141,10 +138,7 @@ BAD_INPUT = [
 @pytest.mark.parametrize(("argv", "named"), BAD_INPUT, ids=[" ".join(a) for a, _ in BAD_INPUT])
 def test_bad_input_ends_in_one_line_with_exit_2(argv, named, capsys, tmp_path) -> None:
     argv = [_typo_config(tmp_path) if a == "TYPO" else a for a in argv]
-    try:
-        code = main(argv)
-    except SystemExit as stop:   # argparse's own exit
-        code = stop.code
+    code = main(argv)
     err = capsys.readouterr().err
     assert code == 2
     assert err.count("\n") == 1 and err.startswith("cascade"), err
