@@ -42,7 +42,8 @@ def register(subparsers: Subcommands) -> None:
                              "nominal profile and the shipped model")
     plants.add_argument("--plants", type=int, default=None,
                         help="run on this many plants (seeds 0..N-1, each in OUT/plant_K/) "
-                             "and report every figure's median and range over them")
+                             "and report every figure's median and range over them "
+                             "[plants]")
     parser.set_defaults(func=run_experiment)
 
 

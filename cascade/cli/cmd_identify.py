@@ -30,9 +30,9 @@ def register(subparsers: Subcommands) -> None:
     parser.add_argument("--name", default=None, help="name of the identified profile "
                                                      "(default: the output file's stem)")
     parser.add_argument("--fit-points", type=int, default=400,
-                        help="largest subsample the optimiser uses")
+                        help="largest subsample the optimiser uses [points]")
     parser.add_argument("--max-evaluations", type=int, default=60,
-                        help="budget of the optimiser (function evaluations)")
+                        help="budget of the optimiser [function evaluations]")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(func=run_identify)
 
