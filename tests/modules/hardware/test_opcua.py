@@ -244,7 +244,11 @@ def test_a_dropped_transport_reconnects_with_a_new_client(chain2: ChainModel, se
                     break
                 except CommunicationError:
                     time.sleep(0.1)
+            for _ in range(5):   # the new client commands the PLC's next task cycles
+                _cycle(adapters, [(2.5, 2.5, 2.5)])
+                time.sleep(0.02)
             second_client = link._session.client   # noqa: SLF001 - our own session
             _close(adapters)
+            time.sleep(0.05)
     assert link.reconnects == 1 and second_client is not first_client
     assert np.allclose(twin2.setpoints_bar[0], 2.5)
