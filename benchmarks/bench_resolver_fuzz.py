@@ -99,10 +99,11 @@ def fuzz_size(n: int, goals: int, budget_ms: float | None, seed: int,
     }
 
 
-def track_size(n: int, laps: int, budget_ms: float | None, radius_m: float = 0.02,
-               step_m: float = 0.001) -> dict:
+def track_size(n: int, laps: int, budget_ms: float | None, clock: str = "wall",
+               radius_m: float = 0.02, step_m: float = 0.001) -> dict:
     """Warm tracking along the half-reachable circle (see the module docstring)."""
-    resolver = Resolver(build_chain(ChainConfig(name=f"track_{n}", module_count=n)))
+    resolver = Resolver(build_chain(ChainConfig(name=f"track_{n}", module_count=n)),
+                        clock=CLOCKS[clock])
     budget_s = None if budget_ms is None else budget_ms * 1e-3
     along_x = np.zeros((n, 2))
     along_x[:, 0] = 1.0
@@ -117,25 +118,28 @@ def track_size(n: int, laps: int, budget_ms: float | None, radius_m: float = 0.0
     reachable = np.array([resolver.solve(PositionGoal(tuple(p))).status in ("reached", "clamped")
                           for p in circle])
     result = resolver.solve(PositionGoal(tuple(circle[0])))
-    times_ms, errors_mm, met = [], [], []
+    times_ms, cpu_ms, errors_mm, met = [], [], [], []
     for lap in range(laps + 1):          # the first lap is a warm-up
         for point in circle:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             result = resolver.solve(PositionGoal(tuple(point)),
                                     initial_tilts_rad=result.tilts_rad,
                                     initial_stiffness_bar=result.stiffness_bar,
                                     budget_s=budget_s)
             elapsed_ms = (time.perf_counter() - t0) * 1e3
             if lap:
+                cpu_ms.append((time.thread_time() - c0) * 1e3)
                 times_ms.append(elapsed_ms)
                 errors_mm.append(result.position_error_mm)
                 met.append(result.status in ("reached", "clamped"))
     t, e, ok = np.asarray(times_ms), np.asarray(errors_mm), np.asarray(met)
     inner = np.tile(reachable, laps)
-    return {"modules": n, "samples": int(t.size), "budget_ms": budget_ms,
+    c = np.asarray(cpu_ms)
+    return {"modules": n, "samples": int(t.size), "budget_ms": budget_ms, "clock": clock,
             "reachable_fraction": float(reachable.mean()),
             "solve_ms_median": float(np.median(t)), "solve_ms_p99": float(np.percentile(t, 99)),
-            "solve_ms_max": float(t.max()),
+            "solve_ms_max": float(t.max()), "cpu_ms_median": float(np.median(c)),
+            "cpu_ms_p99": float(np.percentile(c, 99)),
             "reachable_worst_error_mm": float(e[inner].max()) if inner.any() else None,
             "reachable_not_met": int(np.sum(~ok[inner])),
             "unreachable_worst_residual_mm": float(e[~inner].max()) if (~inner).any() else None,
@@ -158,7 +162,7 @@ def main() -> None:
     args = parser.parse_args()
     budget = args.budget_ms if args.budget_ms > 0 else None
     if args.track:
-        rows = [track_size(n, args.laps, budget) for n in args.track_sizes]
+        rows = [track_size(n, args.laps, budget, args.clock) for n in args.track_sizes]
         print(json.dumps({"tracking": rows}, indent=2))
         return
     rows = []
