@@ -21,8 +21,8 @@
     <visual name="m2_bellows2"><origin xyz="-0.0926647 -0.0535 0.08" rpy="0 0 0"/><geometry><cylinder radius="0.035" length="0.16"/></geometry><material name="m2_bellows2_mat"><color rgba="0.2 0.4 0.9 0.8"/></material></visual>
     <visual name="m2_bellows3"><origin xyz="0.0926647 -0.0535 0.08" rpy="0 0 0"/><geometry><cylinder radius="0.035" length="0.16"/></geometry><material name="m2_bellows3_mat"><color rgba="0.2 0.4 0.9 0.8"/></material></visual>
   </link>
-  <joint name="m1_ry" type="revolute"><parent link="base"/><child link="m1_cross"/><origin xyz="0 0 0.08" rpy="0 0 0"/><axis xyz="0 1 0"/><limit lower="-0.558505" upper="0.558505" effort="100" velocity="10"/><dynamics damping="0.3"/></joint>
-  <joint name="m1_rx" type="revolute"><parent link="m1_cross"/><child link="m1_upper"/><origin xyz="0 0 0" rpy="0 0 0"/><axis xyz="1 0 0"/><limit lower="-0.558505" upper="0.558505" effort="100" velocity="10"/><dynamics damping="0.3"/></joint>
+  <joint name="m1_ry" type="revolute"><parent link="base"/><child link="m1_cross"/><origin xyz="0 0 0.08" rpy="0 0 0"/><axis xyz="0 1 0"/><limit lower="-0.345575" upper="0.322886" effort="100" velocity="10"/><dynamics damping="0.3"/></joint>
+  <joint name="m1_rx" type="revolute"><parent link="m1_cross"/><child link="m1_upper"/><origin xyz="0 0 0" rpy="0 0 0"/><axis xyz="1 0 0"/><limit lower="-0.401426" upper="0.258309" effort="100" velocity="10"/><dynamics damping="0.3"/></joint>
   <joint name="m1_plate" type="fixed"><parent link="m1_upper"/><child link="m1_top"/><origin xyz="0 0 0.08" rpy="0 0 0"/></joint>
   <link name="m2_cross">
     <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.05"/><inertia ixx="5e-06" ixy="0" ixz="0" iyy="5e-06" iyz="0" izz="5e-06"/></inertial>
@@ -38,8 +38,8 @@
     <visual name="m3_bellows2"><origin xyz="-0.0926647 -0.0535 0.08" rpy="0 0 0"/><geometry><cylinder radius="0.035" length="0.16"/></geometry><material name="m3_bellows2_mat"><color rgba="0.2 0.4 0.9 0.8"/></material></visual>
     <visual name="m3_bellows3"><origin xyz="0.0926647 -0.0535 0.08" rpy="0 0 0"/><geometry><cylinder radius="0.035" length="0.16"/></geometry><material name="m3_bellows3_mat"><color rgba="0.2 0.4 0.9 0.8"/></material></visual>
   </link>
-  <joint name="m2_ry" type="revolute"><parent link="m1_top"/><child link="m2_cross"/><origin xyz="0 0 0.08" rpy="0 0 0"/><axis xyz="0 1 0"/><limit lower="-0.558505" upper="0.558505" effort="100" velocity="10"/><dynamics damping="0.3"/></joint>
-  <joint name="m2_rx" type="revolute"><parent link="m2_cross"/><child link="m2_upper"/><origin xyz="0 0 0" rpy="0 0 0"/><axis xyz="1 0 0"/><limit lower="-0.558505" upper="0.558505" effort="100" velocity="10"/><dynamics damping="0.3"/></joint>
+  <joint name="m2_ry" type="revolute"><parent link="m1_top"/><child link="m2_cross"/><origin xyz="0 0 0.08" rpy="0 0 0"/><axis xyz="0 1 0"/><limit lower="-0.345575" upper="0.322886" effort="100" velocity="10"/><dynamics damping="0.3"/></joint>
+  <joint name="m2_rx" type="revolute"><parent link="m2_cross"/><child link="m2_upper"/><origin xyz="0 0 0" rpy="0 0 0"/><axis xyz="1 0 0"/><limit lower="-0.401426" upper="0.258309" effort="100" velocity="10"/><dynamics damping="0.3"/></joint>
   <joint name="m2_plate" type="fixed"><parent link="m2_upper"/><child link="m2_top"/><origin xyz="0 0 0.08" rpy="0 0 0"/></joint>
   <link name="m3_cross">
     <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.05"/><inertia ixx="5e-06" ixy="0" ixz="0" iyy="5e-06" iyz="0" izz="5e-06"/></inertial>
@@ -52,8 +52,8 @@
     <inertial><origin xyz="0 0 0.005" rpy="0 0 0"/><mass value="1.2"/><inertia ixx="0.0046975" ixy="0" ixz="0" iyy="0.0046975" iyz="0" izz="0.009375"/></inertial>
     <visual name="m3_plate"><origin xyz="0 0 0.005" rpy="0 0 0"/><geometry><cylinder radius="0.125" length="0.01"/></geometry><material name="m3_plate_mat"><color rgba="0.6 0.6 0.65 1"/></material></visual>
   </link>
-  <joint name="m3_ry" type="revolute"><parent link="m2_top"/><child link="m3_cross"/><origin xyz="0 0 0.08" rpy="0 0 0"/><axis xyz="0 1 0"/><limit lower="-0.558505" upper="0.558505" effort="100" velocity="10"/><dynamics damping="0.3"/></joint>
-  <joint name="m3_rx" type="revolute"><parent link="m3_cross"/><child link="m3_upper"/><origin xyz="0 0 0" rpy="0 0 0"/><axis xyz="1 0 0"/><limit lower="-0.558505" upper="0.558505" effort="100" velocity="10"/><dynamics damping="0.3"/></joint>
+  <joint name="m3_ry" type="revolute"><parent link="m2_top"/><child link="m3_cross"/><origin xyz="0 0 0.08" rpy="0 0 0"/><axis xyz="0 1 0"/><limit lower="-0.345575" upper="0.322886" effort="100" velocity="10"/><dynamics damping="0.3"/></joint>
+  <joint name="m3_rx" type="revolute"><parent link="m3_cross"/><child link="m3_upper"/><origin xyz="0 0 0" rpy="0 0 0"/><axis xyz="1 0 0"/><limit lower="-0.401426" upper="0.258309" effort="100" velocity="10"/><dynamics damping="0.3"/></joint>
   <joint name="m3_plate" type="fixed"><parent link="m3_upper"/><child link="m3_top"/><origin xyz="0 0 0.08" rpy="0 0 0"/></joint>
   <link name="tip">
   </link>

@@ -171,9 +171,11 @@ class RunLog:
 
     @property
     def timing(self) -> dict | None:
-        """The loop's timing statistics from the ``end`` record: cycle times, overruns,
-        task ticks that found the resolver still busy (``resolver_late``) and solves cut
-        short by the budget (``resolver_timed_out``); ``None`` if not written."""
+        """The loop's timing statistics from the ``end`` record (``None`` if not written).
+
+        Cycle times, overruns, task ticks that found the resolver still busy
+        (``resolver_late``) and solves cut short by the budget (``resolver_timed_out``).
+        """
         return None if self.end is None else self.end.get("timing")
 
     @property

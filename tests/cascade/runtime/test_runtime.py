@@ -180,10 +180,13 @@ def test_adapter_count_must_match() -> None:
         Chain(ChainConfig(name="hw", module_count=1), adapters=[object(), object()])
 
 
-def test_warns_when_a_base_module_cannot_be_made_stiff_enough() -> None:
+def test_refuses_a_chain_whose_base_module_cannot_be_made_stiff_enough() -> None:
+    """A chain that cannot hold itself at home stops at load, naming the module and P_agr."""
+    from pneutrunk.cascade.runtime.load_compensation import CannotStandError
+
     heavy = ChainConfig(name="heavy", module_count=6, payload={"mass_kg": 3.0})
-    warnings = Chain(heavy).warnings
-    assert warnings and warnings[0].startswith("module 1 needs P_agr")
+    with pytest.raises(CannotStandError, match=r"module 1 .* needs P_agr >= \d+(\.\d)? bar"):
+        Chain(heavy)
     assert Chain(ChainConfig(name="light", module_count=2)).warnings == ()
 
 

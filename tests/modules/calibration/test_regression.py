@@ -99,11 +99,11 @@ def test_level_range():
 def test_calibrate_twin_model_uses_its_cache(tmp_path):
     settings = CalibrationSettings(grid=ReferenceGrid(-6.0, 6.0, 1.0),
                                    levels_bar=level_range(6.0, 13.5, 0.75))
-    model = calibrate_twin_model(PNEUTRUNK, step_bar=0.5, cache_dir=tmp_path, settings=settings)
+    model = calibrate_twin_model(PNEUTRUNK, step_bar=0.25, cache_dir=tmp_path, settings=settings)
     files = list(tmp_path.glob("pneutrunk_ff_*.json"))
     assert len(files) == 1
     assert model.provenance["profile"] == "pneutrunk"
-    assert model.provenance["sweep_step_bar"] == 0.5
-    again = calibrate_twin_model(PNEUTRUNK, step_bar=0.5, cache_dir=tmp_path, settings=settings)
+    assert model.provenance["sweep_step_bar"] == 0.25
+    again = calibrate_twin_model(PNEUTRUNK, step_bar=0.25, cache_dir=tmp_path, settings=settings)
     np.testing.assert_array_equal(again.coefficients, model.coefficients)
     assert list(tmp_path.glob("pneutrunk_ff_*.json")) == files
