@@ -187,7 +187,9 @@ def test_the_certificate_as_user_identity(chain2, certificates, serving) -> None
     with serving(lambda ready: serve_opcua(twin, server, ready)):
         adapters = _adapters(OpcUaLink(_secure(endpoint, certificates, username=None), 5.0,
                                        used_slots=(0,)), (0,))
-        _cycle(adapters, [(1.5, 1.5, 1.5)])
+        for _ in range(5):   # a cycle's Write is not waited for: let a few reach the PLC
+            _cycle(adapters, [(1.5, 1.5, 1.5)])
+            time.sleep(0.02)
         _close(adapters)
     assert np.allclose(twin.setpoints_bar[0], 1.5)
 
