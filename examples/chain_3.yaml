@@ -5,7 +5,7 @@ module_defaults:
   profile: pneutrunk
   feedforward: default      # 'default', 'twin' (calibrate from the twin, cached) or a JSON file
   stiffness_bar: 9.0        # preferred P_agr per module [bar]
-  adapter: sim
+  adapter: {kind: sim}     # the twin; or {kind: opcua, ...} / {kind: udp, ...} (README: Driving a real PLC)
 rates:
   task_rate_hz: 50          # resolver
   control_rate_hz: 100      # per-module FFvI
@@ -34,6 +34,8 @@ tool_offset_m: [0.0, 0.0, 0.0]
 payload:
   mass_kg: 0.0
   offset_m: [0.0, 0.0, 0.0]
+fault_policy: hold_all      # on any module's fault: hold_all, vent_all or vent_faulted
+overrun_fault_cycles: 10    # consecutive control-period overruns that are a fault (hardware adapters)
 viewer:
   enabled: false
   trail: true
