@@ -13,10 +13,8 @@ import math
 import sys
 from pathlib import Path
 
-from pneutrunk.cascade.cli import Subcommands
+from pneutrunk.cascade.cli import EXIT_FAILURE, EXIT_OK, Subcommands
 from pneutrunk.cascade.cli.output import format_table, print_json
-
-EXIT_REFUSED = 1
 
 
 def register(subparsers: Subcommands) -> None:
@@ -109,7 +107,7 @@ def plan_command(args: argparse.Namespace) -> int:
         print_json(plan_dict(planned))
     else:
         _print_plan(planned)
-    return 0 if planned.feasible else EXIT_REFUSED
+    return EXIT_OK if planned.feasible else EXIT_FAILURE
 
 
 def _refuse(chain, planned, as_json: bool) -> int:  # noqa: ANN001 - a Chain and a Plan
@@ -124,7 +122,7 @@ def _refuse(chain, planned, as_json: bool) -> int:  # noqa: ANN001 - a Chain and
     else:
         print(f"cascade run: path refused before any command: {planned.infeasible.detail}",
               file=sys.stderr)
-    return EXIT_REFUSED
+    return EXIT_FAILURE
 
 
 def run_path(args: argparse.Namespace, config) -> int:  # noqa: ANN001 - a ChainConfig
@@ -162,12 +160,12 @@ def run_path(args: argparse.Namespace, config) -> int:  # noqa: ANN001 - a Chain
             if approach.status not in ("reached", "clamped"):
                 print(f"cascade run: the approach to the path's start ended "
                       f"{approach.status} ({approach.position_err_mm:.2f} mm)", file=sys.stderr)
-                return EXIT_REFUSED
+                return EXIT_FAILURE
             planned = _plan(chain, planned.spec)   # from where the approach ended
             if not planned.feasible:
                 print(f"cascade run: path refused after the approach: "
                       f"{planned.infeasible.detail}", file=sys.stderr)
-                return EXIT_REFUSED
+                return EXIT_FAILURE
         outcome = chain.follow(planned.reference, label=spec.name,
                                settle_timeout_s=args.timeout_s)
         if args.record is not None:
@@ -193,4 +191,4 @@ def run_path(args: argparse.Namespace, config) -> int:  # noqa: ANN001 - a Chain
         print(f"status: {outcome.status}; tracking RMS {outcome.tracking_rms_mm:.2f} mm, max "
               f"{outcome.tracking_max_mm:.2f} mm over {outcome.duration_s:.2f} s; end error "
               f"{outcome.final_position_err_mm:.3f} mm; settled: {outcome.settled}")
-    return 0 if outcome.status == "followed" else EXIT_REFUSED
+    return EXIT_OK if outcome.status == "followed" else EXIT_FAILURE
