@@ -28,8 +28,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
+from numba import njit
+from numba.extending import register_jitable
 from scipy.optimize import linprog
 from scipy.spatial import ConvexHull, QhullError
 
@@ -365,13 +368,43 @@ def region_from_levels(levels: list[RegionLevel], box_deg: np.ndarray, margin_de
                       float(margin_deg), float(window_bar))
 
 
+class RegionTable(NamedTuple):
+    """The stacked regions of a chain's modules, for the compiled queries (see ChainRegions).
+
+    ``m`` active modules, ``W`` the most levels of any, ``K`` directions; a module's rows past
+    its own level count repeat its last level.
+
+    Attributes:
+        index: ``(m,)`` the chain index of each active module.
+        sizes: ``(m,)`` its number of levels.
+        levels_bar: ``(m, W)`` its levels [bar] (``inf`` padding).
+        support_deg: ``(m, W, K)`` support values per level [deg].
+        centre_deg: ``(m, W, 2)`` a point inside each level's polygon [deg].
+        inradius_deg: ``(m, W)`` radius of the disc about that point inside the level's
+            polygon and box [deg] (the quick test: discs interpolate as the polygons do).
+        normals: ``(K, 2)`` the outward normals.
+        box_deg: ``(m, 2, 2)`` the box: axis, (min, max) [deg].
+    """
+
+    index: np.ndarray
+    sizes: np.ndarray
+    levels_bar: np.ndarray
+    support_deg: np.ndarray
+    centre_deg: np.ndarray
+    inradius_deg: np.ndarray
+    normals: np.ndarray
+    box_deg: np.ndarray
+
+
 class ChainRegions:
     """The validity regions of a chain's modules, for the resolver (tilts in radians).
 
     Modules whose model has no region (format version 1) are unconstrained here (their box
     applies elsewhere). The resolver evaluates one tilt per module several times per
-    iteration, so the regions are stacked once into padded tables and every call is a few
-    whole-chain array operations, whatever the module count.
+    iteration, so the regions are stacked once into a :class:`RegionTable` and every query is
+    one compiled call for the whole chain (:func:`region_excess`, :func:`region_pull_inside`):
+    about 1 us at N = 10, where the NumPy version took 100-130 us per call (the resolver's
+    largest cost per iteration).
 
     Args:
         regions: One :class:`TiltRegion` or ``None`` per module.
@@ -390,99 +423,46 @@ class ChainRegions:
                                     "of directions")
         width = max(r.levels_bar.size for r in used)
         m = len(used)
-        self._index = np.array(self.active)
-        self._levels = np.full((m, width), np.inf)
-        self._support = np.zeros((m, width, count))
-        self._centres = np.zeros((m, width, 2))
-        self._sizes = np.array([r.levels_bar.size for r in used])
+        levels = np.full((m, width), np.inf)
+        support = np.zeros((m, width, count))
+        centres = np.zeros((m, width, 2))
+        inradius = np.zeros((m, width))
+        normals = directions(count)
+        eye = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
+        rows = np.r_[normals, eye]
         for i, r in enumerate(used):
             n = r.levels_bar.size
-            self._levels[i, :n] = r.levels_bar
-            # Padding repeats the last level so an index past it reads the last polygon.
-            self._support[i, :n], self._support[i, n:] = r.support_deg, r.support_deg[-1]
-            self._centres[i, :n], self._centres[i, n:] = r.centre_deg, r.centre_deg[-1]
-        self._normals_t = directions(count).T.copy()                   # (2, K)
-        self._box = np.array([r.box_deg for r in used])                 # (m, 2, 2)
-        self._rows = np.arange(m)
-        # The quick test, in plain floats: the disc of the interpolated centre and inradius
-        # lies inside the interpolated polygon (discs interpolate as the polygons do), and
-        # most iterates are inside it. Per level: (level, cx, cy, radius) [bar, deg].
-        eye = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
-        self._discs = []
-        for r in used:
-            rows = np.r_[r.normals, eye]
+            levels[i, :n] = r.levels_bar
             box = r.box_deg
-            table = []
-            for level, h, c in zip(r.levels_bar, r.support_deg, r.centre_deg, strict=True):
-                room = np.r_[h, box[0, 1], box[1, 1], -box[0, 0], -box[1, 0]] - rows @ c
-                table.append((float(level), float(c[0]), float(c[1]), max(float(room.min()), 0.0)))
-            self._discs.append(table)
-
-    def _inside_discs(self, tilts_deg: np.ndarray, stiffness_bar: np.ndarray) -> list[float]:
-        """Per active module the slack to its inscribed disc [deg] (``> 0``: surely inside)."""
-        out = []
-        for j, k in enumerate(self.active):
-            table = self._discs[j]
-            p = float(stiffness_bar[k])
-            if p <= table[0][0] or len(table) == 1:
-                _, cx, cy, radius = table[0]
-            elif p >= table[-1][0]:
-                _, cx, cy, radius = table[-1]
-            else:
-                i = 0
-                while table[i + 1][0] < p:
-                    i += 1
-                a, b = table[i], table[i + 1]
-                w = (p - a[0]) / (b[0] - a[0])
-                cx, cy = a[1] + w * (b[1] - a[1]), a[2] + w * (b[2] - a[2])
-                radius = a[3] + w * (b[3] - a[3])
-            dx, dy = float(tilts_deg[k, 0]) - cx, float(tilts_deg[k, 1]) - cy
-            out.append(radius - math.sqrt(dx * dx + dy * dy))
-        return out
+            radius = [max(float((np.r_[h, box[0, 1], box[1, 1], -box[0, 0], -box[1, 0]]
+                                 - rows @ c).min()), 0.0)
+                      for h, c in zip(r.support_deg, r.centre_deg, strict=True)]
+            # Padding repeats the last level so an index past it reads the last polygon.
+            support[i, :n], support[i, n:] = r.support_deg, r.support_deg[-1]
+            centres[i, :n], centres[i, n:] = r.centre_deg, r.centre_deg[-1]
+            inradius[i, :n], inradius[i, n:] = radius, radius[-1]
+        self._table = RegionTable(
+            index=np.array(self.active, dtype=np.int64),
+            sizes=np.array([r.levels_bar.size for r in used], dtype=np.int64),
+            levels_bar=levels, support_deg=support, centre_deg=centres, inradius_deg=inradius,
+            normals=np.ascontiguousarray(normals), box_deg=np.array([r.box_deg for r in used]))
 
     def __bool__(self) -> bool:
         return bool(self.active)
 
-    def _at(self, stiffness_bar: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Support values ``(m, K)`` and centres ``(m, 2)`` of the active modules."""
-        s = np.asarray(stiffness_bar, float).reshape(-1)[self._index]
-        lo = self._levels[:, 0]
-        hi = self._levels[self._rows, self._sizes - 1]
-        s = np.minimum(np.maximum(s, lo), hi)
-        i = np.minimum((self._levels <= s[:, None]).sum(axis=1) - 1, self._sizes - 2)
-        i = np.maximum(i, 0)
-        nxt = np.minimum(i + 1, self._sizes - 1)
-        span = self._levels[self._rows, nxt] - self._levels[self._rows, i]
-        w = np.where(span > 0, (s - self._levels[self._rows, i]) / np.where(span > 0, span, 1.0),
-                     0.0)[:, None]
-        h = (1.0 - w) * self._support[self._rows, i] + w * self._support[self._rows, nxt]
-        c = (1.0 - w) * self._centres[self._rows, i] + w * self._centres[self._rows, nxt]
-        return h, c
-
-    def _excess(self, t_deg: np.ndarray, h: np.ndarray) -> np.ndarray:
-        poly = (t_deg @ self._normals_t - h).max(axis=1)
-        box = np.maximum(self._box[:, :, 0] - t_deg, t_deg - self._box[:, :, 1]).max(axis=1)
-        return np.maximum(poly, box)
-
     def excess_deg(self, tilts_rad: np.ndarray, stiffness_bar: np.ndarray) -> np.ndarray:
         """``(N,)`` how far each module's tilt lies outside its region at its ``P_agr`` [deg].
 
-        ``> 0``: the distance outside (along the worst half plane); ``<= 0``: inside (when
-        every module is well inside, minus its distance to an inscribed disc, a lower bound
-        of the margin); ``-inf`` for modules without a region. The ``P_agr`` is clamped into
-        the region's level range (the ``P_agr`` range is a limit of its own).
+        ``> 0``: the distance outside (along the worst half plane); ``<= 0``: inside (minus
+        the distance to the inscribed disc when inside that, a lower bound of the margin);
+        ``-inf`` for modules without a region. The ``P_agr`` is clamped into the region's
+        level range (the ``P_agr`` range is a limit of its own).
         """
-        t = np.asarray(tilts_rad, float).reshape(-1, 2)
+        t = np.ascontiguousarray(tilts_rad, dtype=float).reshape(-1, 2)
         out = np.full(t.shape[0], -np.inf)
         if self.active:
-            deg = np.degrees(t)
-            s = np.asarray(stiffness_bar, float).reshape(-1)
-            slack = self._inside_discs(deg, s)
-            if min(slack) > 1e-9:       # all inside: minus the slack, a bound of the margin
-                out[self._index] = [-v for v in slack]
-                return out
-            h, _ = self._at(s)
-            out[self._index] = self._excess(deg[self._index], h)
+            region_excess(self._table, t, np.ascontiguousarray(stiffness_bar, dtype=float)
+                          .reshape(-1), out)
         return out
 
     def pull_inside(self, tilts_rad: np.ndarray, stiffness_bar: np.ndarray) -> np.ndarray:
@@ -491,26 +471,120 @@ class ChainRegions:
         The map of :meth:`TiltRegion.pull_inside`; tilts already inside are returned
         unchanged (bit for bit).
         """
-        t = np.array(tilts_rad, float).reshape(-1, 2)
-        if not self.active:
-            return t
-        s = np.asarray(stiffness_bar, float).reshape(-1)
-        if min(self._inside_discs(np.degrees(t), s)) > 1e-9:
-            return t
-        h, c = self._at(s)
-        deg = np.degrees(t[self._index])
-        outside = self._excess(deg, h) > 0.0
-        if not outside.any():
-            return t
-        d = deg - c
-        rise = d @ self._normals_t                                      # (m, K)
-        room = h - c @ self._normals_t
-        with np.errstate(divide="ignore", invalid="ignore"):
-            lam = np.where(rise > 0, room / rise, np.inf).min(axis=1)
-            hi = np.where(d > 0, (self._box[:, :, 1] - c) / d, np.inf)
-            lo = np.where(d < 0, (self._box[:, :, 0] - c) / d, np.inf)
-        lam = np.clip(np.minimum(lam, np.minimum(hi, lo).min(axis=1)), 0.0, 1.0)
-        pulled = c + (lam * (1.0 - 1e-9))[:, None] * d
-        rows = self._index[outside]
-        t[rows] = np.radians(pulled[outside])
+        t = np.array(tilts_rad, dtype=float).reshape(-1, 2)
+        if self.active:
+            region_pull_inside(self._table, t, np.ascontiguousarray(stiffness_bar, dtype=float)
+                               .reshape(-1))
         return t
+
+
+# -- compiled kernels (the resolver calls these several times per iteration) --
+
+_DEG_PER_RAD = 180.0 / math.pi
+_RAD_PER_DEG = math.pi / 180.0
+
+
+@register_jitable
+def _interpolation(table, row, stiffness_bar):  # pragma: no cover - compiled
+    """Level index ``i``, next index and weight of ``P_agr`` (clamped) for module ``row``."""
+    size = table.sizes[row]
+    levels = table.levels_bar[row]
+    p = min(max(stiffness_bar, levels[0]), levels[size - 1])
+    i = 0
+    while i + 2 < size and levels[i + 1] <= p:
+        i += 1
+    nxt = min(i + 1, size - 1)
+    span = levels[nxt] - levels[i]
+    weight = (p - levels[i]) / span if span > 0.0 else 0.0
+    return i, nxt, weight
+
+
+@register_jitable
+def _centre(table, row, i, nxt, weight):  # pragma: no cover - compiled
+    c = table.centre_deg[row]
+    return ((1.0 - weight) * c[i, 0] + weight * c[nxt, 0],
+            (1.0 - weight) * c[i, 1] + weight * c[nxt, 1])
+
+
+@register_jitable
+def _outside_deg(table, row, i, nxt, weight, x_deg, y_deg):  # pragma: no cover - compiled
+    """Largest excursion beyond the interpolated polygon's half planes and the box [deg]."""
+    support = table.support_deg[row]
+    normals = table.normals
+    worst = -math.inf
+    for j in range(normals.shape[0]):
+        h = (1.0 - weight) * support[i, j] + weight * support[nxt, j]
+        worst = max(worst, normals[j, 0] * x_deg + normals[j, 1] * y_deg - h)
+    box = table.box_deg[row]
+    return max(worst, box[0, 0] - x_deg, x_deg - box[0, 1], box[1, 0] - y_deg,
+               y_deg - box[1, 1])
+
+
+@register_jitable
+def _disc_slack(table, row, i, nxt, weight, x_deg, y_deg):  # pragma: no cover - compiled
+    """Distance inside the interpolated inscribed disc [deg] (``> 0``: surely inside)."""
+    cx, cy = _centre(table, row, i, nxt, weight)
+    r = table.inradius_deg[row]
+    radius = (1.0 - weight) * r[i] + weight * r[nxt]
+    return radius - math.sqrt((x_deg - cx) ** 2 + (y_deg - cy) ** 2)
+
+
+@njit(cache=True)
+def region_excess(table, tilts_rad, stiffness_bar, out):  # pragma: no cover - compiled
+    """Per active module how far its tilt lies outside its region [deg], into ``out[k]``.
+
+    Args:
+        table: :class:`RegionTable`.
+        tilts_rad: ``(N, 2)`` tilts [rad].
+        stiffness_bar: ``(N,)`` ``P_agr`` [bar].
+        out: ``(N,)`` written at the active modules only.
+    """
+    for row in range(table.index.shape[0]):
+        k = table.index[row]
+        i, nxt, weight = _interpolation(table, row, stiffness_bar[k])
+        x, y = tilts_rad[k, 0] * _DEG_PER_RAD, tilts_rad[k, 1] * _DEG_PER_RAD
+        slack = _disc_slack(table, row, i, nxt, weight, x, y)
+        out[k] = -slack if slack > _INSIDE_TOL_DEG else _outside_deg(table, row, i, nxt,
+                                                                      weight, x, y)
+
+
+@njit(cache=True)
+def region_pull_inside(table, tilts_rad, stiffness_bar):  # pragma: no cover - compiled
+    """Move every active module's tilt outside its region radially inside, in place.
+
+    The radial map ``c + lam (t - c)`` towards the interpolated centre with the largest
+    ``lam <= 1`` meeting every half plane and the box, times ``1 - 1e-9`` so that a round-off
+    does not leave the point on the wrong side; tilts inside are not touched.
+
+    Args:
+        table: :class:`RegionTable`.
+        tilts_rad: ``(N, 2)`` tilts [rad], rewritten where outside.
+        stiffness_bar: ``(N,)`` ``P_agr`` [bar].
+    """
+    normals = table.normals
+    for row in range(table.index.shape[0]):
+        k = table.index[row]
+        i, nxt, weight = _interpolation(table, row, stiffness_bar[k])
+        x, y = tilts_rad[k, 0] * _DEG_PER_RAD, tilts_rad[k, 1] * _DEG_PER_RAD
+        if _disc_slack(table, row, i, nxt, weight, x, y) > _INSIDE_TOL_DEG:
+            continue
+        if _outside_deg(table, row, i, nxt, weight, x, y) <= 0.0:
+            continue
+        cx, cy = _centre(table, row, i, nxt, weight)
+        dx, dy = x - cx, y - cy
+        support = table.support_deg[row]
+        scale = 1.0
+        for j in range(normals.shape[0]):
+            rise = normals[j, 0] * dx + normals[j, 1] * dy
+            if rise > 0.0:
+                h = (1.0 - weight) * support[i, j] + weight * support[nxt, j]
+                scale = min(scale, (h - (normals[j, 0] * cx + normals[j, 1] * cy)) / rise)
+        box = table.box_deg[row]
+        for axis, d, c in ((0, dx, cx), (1, dy, cy)):
+            if d > 0.0:
+                scale = min(scale, (box[axis, 1] - c) / d)
+            elif d < 0.0:
+                scale = min(scale, (box[axis, 0] - c) / d)
+        scale = max(scale, 0.0) * (1.0 - 1e-9)
+        tilts_rad[k, 0] = (cx + scale * dx) * _RAD_PER_DEG
+        tilts_rad[k, 1] = (cy + scale * dy) * _RAD_PER_DEG

@@ -63,6 +63,28 @@ def test_pull_inside_moves_outside_points_onto_the_region_only(two_levels):
     np.testing.assert_array_equal(chain.pull_inside(tilts, np.array([6.0, 6.0]))[1], tilts[1])
 
 
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_chain_queries_agree_with_the_region_on_random_tilts(two_levels, seed):
+    """The compiled chain queries against TiltRegion's NumPy ones, module by module."""
+    rng = np.random.default_rng(seed)
+    count = 200
+    tilts_deg = rng.uniform(-14.0, 14.0, (count, 2))
+    p_agr = rng.uniform(5.0, 13.0, count)              # inside and beyond the level range
+    chain = ChainRegions([two_levels] * count)
+    excess = chain.excess_deg(np.radians(tilts_deg), p_agr)
+    clamped = np.clip(p_agr, 6.0, 12.0)
+    reference = two_levels.excess_deg(tilts_deg[:, 0], tilts_deg[:, 1], clamped)
+    outside = reference > 1e-9
+    assert outside.any() and (~outside).any()
+    np.testing.assert_allclose(excess[outside], reference[outside], atol=1e-9)
+    assert np.all(excess[reference < -1e-9] <= 0.0)
+    pulled_rad = chain.pull_inside(np.radians(tilts_deg), p_agr)
+    pulled = np.degrees(pulled_rad)
+    np.testing.assert_allclose(pulled, two_levels.pull_inside(tilts_deg, clamped), atol=1e-6)
+    assert np.all(two_levels.excess_deg(pulled[:, 0], pulled[:, 1], clamped) <= 1e-9)
+    np.testing.assert_array_equal(pulled_rad[~outside], np.radians(tilts_deg)[~outside])
+
 def test_a_narrower_box_cuts_the_region(two_levels):
     cut = two_levels.within_box(np.array([[-3.0, 3.0], [-10.0, 10.0]]))
     assert cut.contains(2.9, 7.0, 6.0) and not cut.contains(3.1, 0.0, 6.0)
