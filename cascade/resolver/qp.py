@@ -269,7 +269,6 @@ class ResolverQP:
         self._clock = clock
         self._multipliers = np.zeros(2 * nx)
         self._active_x = np.zeros(nx)
-        self._rows = np.zeros(2 * nx)
         self.active_set_solves = 0
         #: Running estimate of one ADMM iteration's wall time [s] (from the solves so far).
         self.admm_iteration_s = _ADMM_ITERATION_GUESS_S
@@ -433,44 +432,15 @@ class ResolverQP:
         multiplier has the wrong sign and holds rows the new point violates, until the
         point checks out (the exact solution) or the set repeats or ``rounds`` pass (then
         OSQP takes over). Small dense QPs with a few active bounds, as here, take 1-3
-        rounds where ADMM may take thousands of iterations.
+        rounds where ADMM may take thousands of iterations. One compiled call
+        (:func:`active_set_iteration`).
         """
-        a = self.arrays
-        nt, nx = self._tilt_count, self._variable_count
+        if self._clock() >= self._deadline_s:
+            return None   # OSQP at its least iterations gives a usable step sooner
         x = self._active_x
-        x[:nt] = a.tilt_step
-        x[nt:] = 0.0
-        signs = np.zeros(2 * nx)
-        for _ in range(rounds):
-            if self._clock() >= self._deadline_s:
-                return None   # OSQP at its least iterations gives a usable step sooner
-            rows = self._row_values(x)
-            tol = 1e-9 * (1.0 + np.abs(rows))
-            held = signs.copy()
-            if np.any(signs):
-                held[(signs > 0.0) & (self._multipliers < -1e-12)] = 0.0
-                held[(signs < 0.0) & (self._multipliers > 1e-12)] = 0.0
-            held[rows > a.upper + tol] = 1.0
-            held[rows < a.lower - tol] = -1.0
-            if np.array_equal(held, signs) and np.any(signs):
-                return None   # the set repeats without checking out
-            signs = held
-            code = refine_active_set(a, signs, x, self._multipliers)
-            if code == ACTIVE_SET_OK:
-                return x.copy()
-            if code == ACTIVE_SET_DEGENERATE or not np.all(np.isfinite(x[:nx])):
-                return None
+        if active_set_iteration(self.arrays, rounds, x, self._multipliers) == ACTIVE_SET_OK:
+            return x.copy()
         return None
-
-    def _row_values(self, x: np.ndarray) -> np.ndarray:
-        """``A x``: the variable rows, then every module's three pressure rows."""
-        a, n, nt = self.arrays, self.module_count, self._tilt_count
-        out = self._rows
-        out[:3 * n] = x
-        dq = x[:nt].reshape(n, 1, 2)
-        out[3 * n:] = (np.sum(a.dp_dtilt * dq, axis=2)
-                       + a.dp_dstiffness * x[nt:, None]).reshape(-1)
-        return out
 
     def _unconstrained_is_feasible(self) -> bool:
         """Whether the unconstrained minimiser (in ``arrays.tilt_step``) is feasible."""
@@ -806,6 +776,76 @@ def refine_active_set(qp, duals, x_out, multipliers_out):  # pragma: no cover - 
     if not _satisfies_rows(solution[:nx], qp, 1e-9):
         return ACTIVE_SET_INFEASIBLE
     return ACTIVE_SET_OK
+
+
+@register_jitable
+def _row_values_into(qp, x, out):  # pragma: no cover - compiled
+    """``A x`` into ``out``: the variable rows, then every module's three pressure rows."""
+    n = qp.dp_dstiffness.shape[0]
+    for i in range(3 * n):
+        out[i] = x[i]
+    for k in range(n):
+        for b in range(3):
+            out[_pressure_row(n, k, b)] = (qp.dp_dtilt[k, b, 0] * x[2 * k]
+                                           + qp.dp_dtilt[k, b, 1] * x[2 * k + 1]
+                                           + qp.dp_dstiffness[k, b] * x[2 * n + k])
+
+
+@njit(cache=True)
+def active_set_iteration(qp, rounds, x, multipliers):  # pragma: no cover - compiled
+    """Primal-dual active-set iteration of the resolver QP (see :meth:`ResolverQP.active_set`).
+
+    Args:
+        qp: :class:`QPArrays` (with the unconstrained minimiser in ``tilt_step``).
+        rounds: Most KKT solves.
+        x: ``(3N,)`` the solution when :data:`ACTIVE_SET_OK` is returned.
+        multipliers: ``(6N,)`` its multipliers (work array otherwise).
+
+    Returns:
+        :data:`ACTIVE_SET_OK`, or :data:`ACTIVE_SET_DEGENERATE` when the set repeats, a
+        KKT system is degenerate, or ``rounds`` pass without a checked solution.
+    """
+    n = qp.dp_dstiffness.shape[0]
+    nt, row_count = 2 * n, 6 * n
+    for i in range(nt):
+        x[i] = qp.tilt_step[i]
+    for i in range(nt, 3 * n):
+        x[i] = 0.0
+    signs = np.zeros(row_count)
+    held = np.empty(row_count)
+    values = np.empty(row_count)
+    for _ in range(rounds):
+        _row_values_into(qp, x, values)
+        any_held = False
+        for i in range(row_count):
+            held[i] = signs[i]
+            if signs[i] != 0.0:
+                any_held = True
+                # A multiplier of the wrong sign releases its row.
+                if (signs[i] > 0.0 and multipliers[i] < -1e-12) or (
+                        signs[i] < 0.0 and multipliers[i] > 1e-12):
+                    held[i] = 0.0
+            tol = 1e-9 * (1.0 + abs(values[i]))
+            if values[i] > qp.upper[i] + tol:
+                held[i] = 1.0
+            if values[i] < qp.lower[i] - tol:
+                held[i] = -1.0
+        repeated = True
+        for i in range(row_count):
+            if held[i] != signs[i]:
+                repeated = False
+            signs[i] = held[i]
+        if repeated and any_held:
+            return ACTIVE_SET_DEGENERATE   # the set repeats without checking out
+        code = refine_active_set(qp, signs, x, multipliers)
+        if code == ACTIVE_SET_OK:
+            return code
+        if code == ACTIVE_SET_DEGENERATE:
+            return code
+        for i in range(3 * n):
+            if not math.isfinite(x[i]):
+                return ACTIVE_SET_DEGENERATE
+    return ACTIVE_SET_DEGENERATE
 
 
 @register_jitable

@@ -86,6 +86,11 @@ _TIGHTENINGS = 3
 _LOAD_RELIEF_PER_RAD = 0.01
 # Steps in a row that cannot reach the load minimum before the run counts as stuck.
 _LOAD_STALLS = 12
+# A run whose best residual gains less than this fraction of the tolerance over this many
+# iterations creeps along a limit (the closest point of a goal out of reach) and is stuck:
+# the merit test alone lets it creep until the iteration cap or the budget.
+_CREEP_FRACTION = 0.1
+_CREEP_WINDOW = 4
 
 
 class InfeasibleStartError(CascadeError):
@@ -122,6 +127,32 @@ class _LocalMinimum:
     position_error_m: float
     orientation_error_rad: float | None
     stiffness_floor_bar: np.ndarray
+
+
+class _Progress:
+    """A run's best residuals so far, iteration by iteration (the creep test)."""
+
+    def __init__(self, position_tolerance_m: float, orientation_tolerance_rad: float) -> None:
+        self._gain_m = _CREEP_FRACTION * position_tolerance_m
+        self._gain_rad = _CREEP_FRACTION * orientation_tolerance_rad
+        self._best: list[tuple[float, float]] = []
+
+    def add(self, position_error_m: float, orientation_error_rad: float | None) -> None:
+        ori = 0.0 if orientation_error_rad is None else orientation_error_rad
+        if self._best:
+            p, o = self._best[-1]
+            position_error_m, ori = min(p, position_error_m), min(o, ori)
+        self._best.append((position_error_m, ori))
+
+    def creeping(self) -> bool:
+        """Whether the last :data:`_CREEP_WINDOW` iterations gained less than the threshold."""
+        if len(self._best) <= _CREEP_WINDOW:
+            return False
+        (p0, o0), (p1, o1) = self._best[-1 - _CREEP_WINDOW], self._best[-1]
+        return p0 - p1 < self._gain_m and o0 - o1 < self._gain_rad
+
+    def reset(self) -> None:
+        self._best.clear()
 
 
 @dataclass
@@ -448,6 +479,7 @@ class Resolver:
         # Steps in a row that could not raise P_agr to the load minimum.
         load_stalls = 0
         run_best = math.inf
+        progress = _Progress(self._position_tolerance_m, self._orientation_tolerance_rad)
         stiffness_floor = self._stiffness_lower_bar
         goal_weights: np.ndarray | None = None
         max_iter = self.settings.max_iterations
@@ -491,10 +523,13 @@ class Resolver:
             if load_ok:
                 if load_stalls:   # the load is carried again: progress is measured afresh
                     run_best, stalls = merit, 0
+                    progress.reset()
                 load_stalls = 0
+                progress.add(pos_err, ori_err)
                 if carried is None or merit < carried.merit:
                     carried = _LocalMinimum(merit, current, pos_err, ori_err, stiffness_floor)
-            stuck = (load_ok and stalls >= 4) or damping.exhausted or load_stalls >= _LOAD_STALLS
+            stuck = (load_ok and (stalls >= 4 or (not met and progress.creeping()))) \
+                or damping.exhausted or load_stalls >= _LOAD_STALLS
             out_of_time = self.clock() >= deadline_s
             if (load_ok and met) or iterations >= max_iter or stuck:
                 near = self._near(pos_err, ori_err) or (
@@ -517,6 +552,7 @@ class Resolver:
                 current = self._restart_point(restarts, current.stiffness)
                 damping, taken, stalls = LevenbergMarquardt(self._damping), None, 0
                 run_best, load_stalls = math.inf, 0
+                progress.reset()
                 stiffness_floor = self._stiffness_lower_bar
                 continue
             if out_of_time:
