@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -368,32 +367,26 @@ def region_from_levels(levels: list[RegionLevel], box_deg: np.ndarray, margin_de
                       float(margin_deg), float(window_bar))
 
 
-class RegionTable(NamedTuple):
-    """The stacked regions of a chain's modules, for the compiled queries (see ChainRegions).
+def region_dtype(width: int, directions_count: int) -> np.dtype:
+    """Record type of one module's region in a chain's table (see :class:`ChainRegions`).
 
-    ``m`` active modules, ``W`` the most levels of any, ``K`` directions; a module's rows past
-    its own level count repeat its last level.
-
-    Attributes:
-        index: ``(m,)`` the chain index of each active module.
-        sizes: ``(m,)`` its number of levels.
-        levels_bar: ``(m, W)`` its levels [bar] (``inf`` padding).
-        support_deg: ``(m, W, K)`` support values per level [deg].
-        centre_deg: ``(m, W, 2)`` a point inside each level's polygon [deg].
-        inradius_deg: ``(m, W)`` radius of the disc about that point inside the level's
-            polygon and box [deg] (the quick test: discs interpolate as the polygons do).
-        normals: ``(K, 2)`` the outward normals.
-        box_deg: ``(m, 2, 2)`` the box: axis, (min, max) [deg].
+    Fields: the module's index in the chain, its number of levels, then per level (``width``
+    rows; rows past the module's own level count repeat its last level): the level [bar],
+    the support values in ``directions_count`` directions [deg], a point inside [deg] and the
+    radius of the disc about it inside the level's polygon and box [deg] (the quick test:
+    discs interpolate as the polygons do); the box: axis, (min, max) [deg]; the outward
+    normals of the support values.
     """
-
-    index: np.ndarray
-    sizes: np.ndarray
-    levels_bar: np.ndarray
-    support_deg: np.ndarray
-    centre_deg: np.ndarray
-    inradius_deg: np.ndarray
-    normals: np.ndarray
-    box_deg: np.ndarray
+    return np.dtype([
+        ("chain_index", np.int64),
+        ("level_count", np.int64),
+        ("levels_bar", np.float64, (width,)),
+        ("support_deg", np.float64, (width, directions_count)),
+        ("centre_deg", np.float64, (width, 2)),
+        ("inradius_deg", np.float64, (width,)),
+        ("box_deg", np.float64, (2, 2)),
+        ("normals", np.float64, (directions_count, 2)),
+    ], align=True)
 
 
 class ChainRegions:
@@ -401,10 +394,11 @@ class ChainRegions:
 
     Modules whose model has no region (format version 1) are unconstrained here (their box
     applies elsewhere). The resolver evaluates one tilt per module several times per
-    iteration, so the regions are stacked once into a :class:`RegionTable` and every query is
-    one compiled call for the whole chain (:func:`region_excess`, :func:`region_pull_inside`):
-    about 1 us at N = 10, where the NumPy version took 100-130 us per call (the resolver's
-    largest cost per iteration).
+    iteration, so the regions are stacked once into one record array (:func:`region_dtype`:
+    one argument, so a compiled call costs about a microsecond, where a tuple of arrays took
+    20 us to pass) and every query is one compiled call for the whole chain
+    (:func:`region_excess`, :func:`region_pull_inside`); the NumPy version took 100-130 us
+    per call at N = 10, the resolver's largest cost per iteration.
 
     Args:
         regions: One :class:`TiltRegion` or ``None`` per module.
@@ -422,30 +416,25 @@ class ChainRegions:
             raise InvalidInputError("regions", "the chain's regions use different numbers "
                                     "of directions")
         width = max(r.levels_bar.size for r in used)
-        m = len(used)
-        levels = np.full((m, width), np.inf)
-        support = np.zeros((m, width, count))
-        centres = np.zeros((m, width, 2))
-        inradius = np.zeros((m, width))
         normals = directions(count)
         eye = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
         rows = np.r_[normals, eye]
-        for i, r in enumerate(used):
+        table = np.zeros(len(used), dtype=region_dtype(width, count))
+        for record, k, r in zip(table, self.active, used, strict=True):
             n = r.levels_bar.size
-            levels[i, :n] = r.levels_bar
             box = r.box_deg
             radius = [max(float((np.r_[h, box[0, 1], box[1, 1], -box[0, 0], -box[1, 0]]
                                  - rows @ c).min()), 0.0)
                       for h, c in zip(r.support_deg, r.centre_deg, strict=True)]
+            record["chain_index"], record["level_count"] = k, n
             # Padding repeats the last level so an index past it reads the last polygon.
-            support[i, :n], support[i, n:] = r.support_deg, r.support_deg[-1]
-            centres[i, :n], centres[i, n:] = r.centre_deg, r.centre_deg[-1]
-            inradius[i, :n], inradius[i, n:] = radius, radius[-1]
-        self._table = RegionTable(
-            index=np.array(self.active, dtype=np.int64),
-            sizes=np.array([r.levels_bar.size for r in used], dtype=np.int64),
-            levels_bar=levels, support_deg=support, centre_deg=centres, inradius_deg=inradius,
-            normals=np.ascontiguousarray(normals), box_deg=np.array([r.box_deg for r in used]))
+            record["levels_bar"][:n], record["levels_bar"][n:] = r.levels_bar, np.inf
+            record["support_deg"][:n], record["support_deg"][n:] = r.support_deg, \
+                r.support_deg[-1]
+            record["centre_deg"][:n], record["centre_deg"][n:] = r.centre_deg, r.centre_deg[-1]
+            record["inradius_deg"][:n], record["inradius_deg"][n:] = radius, radius[-1]
+            record["box_deg"], record["normals"] = box, normals
+        self._table = table
 
     def __bool__(self) -> bool:
         return bool(self.active)
@@ -485,10 +474,10 @@ _RAD_PER_DEG = math.pi / 180.0
 
 
 @register_jitable
-def _interpolation(table, row, stiffness_bar):  # pragma: no cover - compiled
-    """Level index ``i``, next index and weight of ``P_agr`` (clamped) for module ``row``."""
-    size = table.sizes[row]
-    levels = table.levels_bar[row]
+def _interpolation(region, stiffness_bar):  # pragma: no cover - compiled
+    """Level index ``i``, next index and weight of ``P_agr`` (clamped) in a region record."""
+    size = region.level_count
+    levels = region.levels_bar
     p = min(max(stiffness_bar, levels[0]), levels[size - 1])
     i = 0
     while i + 2 < size and levels[i + 1] <= p:
@@ -500,31 +489,31 @@ def _interpolation(table, row, stiffness_bar):  # pragma: no cover - compiled
 
 
 @register_jitable
-def _centre(table, row, i, nxt, weight):  # pragma: no cover - compiled
-    c = table.centre_deg[row]
+def _centre(region, i, nxt, weight):  # pragma: no cover - compiled
+    c = region.centre_deg
     return ((1.0 - weight) * c[i, 0] + weight * c[nxt, 0],
             (1.0 - weight) * c[i, 1] + weight * c[nxt, 1])
 
 
 @register_jitable
-def _outside_deg(table, row, i, nxt, weight, x_deg, y_deg):  # pragma: no cover - compiled
+def _outside_deg(region, i, nxt, weight, x_deg, y_deg):  # pragma: no cover - compiled
     """Largest excursion beyond the interpolated polygon's half planes and the box [deg]."""
-    support = table.support_deg[row]
-    normals = table.normals
+    support = region.support_deg
+    normals = region.normals
     worst = -math.inf
     for j in range(normals.shape[0]):
         h = (1.0 - weight) * support[i, j] + weight * support[nxt, j]
         worst = max(worst, normals[j, 0] * x_deg + normals[j, 1] * y_deg - h)
-    box = table.box_deg[row]
+    box = region.box_deg
     return max(worst, box[0, 0] - x_deg, x_deg - box[0, 1], box[1, 0] - y_deg,
                y_deg - box[1, 1])
 
 
 @register_jitable
-def _disc_slack(table, row, i, nxt, weight, x_deg, y_deg):  # pragma: no cover - compiled
+def _disc_slack(region, i, nxt, weight, x_deg, y_deg):  # pragma: no cover - compiled
     """Distance inside the interpolated inscribed disc [deg] (``> 0``: surely inside)."""
-    cx, cy = _centre(table, row, i, nxt, weight)
-    r = table.inradius_deg[row]
+    cx, cy = _centre(region, i, nxt, weight)
+    r = region.inradius_deg
     radius = (1.0 - weight) * r[i] + weight * r[nxt]
     return radius - math.sqrt((x_deg - cx) ** 2 + (y_deg - cy) ** 2)
 
@@ -534,18 +523,19 @@ def region_excess(table, tilts_rad, stiffness_bar, out):  # pragma: no cover - c
     """Per active module how far its tilt lies outside its region [deg], into ``out[k]``.
 
     Args:
-        table: :class:`RegionTable`.
+        table: ``(m,)`` :func:`region_dtype` records of the active modules.
         tilts_rad: ``(N, 2)`` tilts [rad].
         stiffness_bar: ``(N,)`` ``P_agr`` [bar].
         out: ``(N,)`` written at the active modules only.
     """
-    for row in range(table.index.shape[0]):
-        k = table.index[row]
-        i, nxt, weight = _interpolation(table, row, stiffness_bar[k])
+    for row in range(table.shape[0]):
+        region = table[row]
+        k = region.chain_index
+        i, nxt, weight = _interpolation(region, stiffness_bar[k])
         x, y = tilts_rad[k, 0] * _DEG_PER_RAD, tilts_rad[k, 1] * _DEG_PER_RAD
-        slack = _disc_slack(table, row, i, nxt, weight, x, y)
-        out[k] = -slack if slack > _INSIDE_TOL_DEG else _outside_deg(table, row, i, nxt,
-                                                                      weight, x, y)
+        slack = _disc_slack(region, i, nxt, weight, x, y)
+        out[k] = -slack if slack > _INSIDE_TOL_DEG else _outside_deg(region, i, nxt, weight,
+                                                                      x, y)
 
 
 @njit(cache=True)
@@ -557,29 +547,30 @@ def region_pull_inside(table, tilts_rad, stiffness_bar):  # pragma: no cover - c
     does not leave the point on the wrong side; tilts inside are not touched.
 
     Args:
-        table: :class:`RegionTable`.
+        table: ``(m,)`` :func:`region_dtype` records of the active modules.
         tilts_rad: ``(N, 2)`` tilts [rad], rewritten where outside.
         stiffness_bar: ``(N,)`` ``P_agr`` [bar].
     """
-    normals = table.normals
-    for row in range(table.index.shape[0]):
-        k = table.index[row]
-        i, nxt, weight = _interpolation(table, row, stiffness_bar[k])
+    for row in range(table.shape[0]):
+        region = table[row]
+        k = region.chain_index
+        normals = region.normals
+        i, nxt, weight = _interpolation(region, stiffness_bar[k])
         x, y = tilts_rad[k, 0] * _DEG_PER_RAD, tilts_rad[k, 1] * _DEG_PER_RAD
-        if _disc_slack(table, row, i, nxt, weight, x, y) > _INSIDE_TOL_DEG:
+        if _disc_slack(region, i, nxt, weight, x, y) > _INSIDE_TOL_DEG:
             continue
-        if _outside_deg(table, row, i, nxt, weight, x, y) <= 0.0:
+        if _outside_deg(region, i, nxt, weight, x, y) <= 0.0:
             continue
-        cx, cy = _centre(table, row, i, nxt, weight)
+        cx, cy = _centre(region, i, nxt, weight)
         dx, dy = x - cx, y - cy
-        support = table.support_deg[row]
+        support = region.support_deg
         scale = 1.0
         for j in range(normals.shape[0]):
             rise = normals[j, 0] * dx + normals[j, 1] * dy
             if rise > 0.0:
                 h = (1.0 - weight) * support[i, j] + weight * support[nxt, j]
                 scale = min(scale, (h - (normals[j, 0] * cx + normals[j, 1] * cy)) / rise)
-        box = table.box_deg[row]
+        box = region.box_deg
         for axis, d, c in ((0, dx, cx), (1, dy, cy)):
             if d > 0.0:
                 scale = min(scale, (box[axis, 1] - c) / d)
