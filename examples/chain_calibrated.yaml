@@ -5,11 +5,15 @@
 #
 #   for k in 1 2 3; do
 #     cascade calibrate ../shared/data/pneutrunk/data$k.xlsx \
-#       --columns p1_bar,p2_bar,p3_bar,alpha_x_deg,alpha_y_deg,skip \
+#       --columns p1_bar,p2_bar,p3_bar,alpha_x_deg,alpha_y_deg,skip --runs all \
 #       -o examples/calibrated/module_$k.json
 #   done
 #
-# (run from the repository root; about 30 s each). Each model's validity is the measured tilt
+# (run from the repository root; about 30 s each). --runs all keeps every row: the three files
+# share rows 1332-4914 (identical), and data1 and data2 differ from data3 only in their first
+# 1331 rows, a 0-3 bar sweep that the shared rows contradict by 3.5-6 deg RMS. Without it the
+# calibrator drops those rows (the accurate choice, see the README), and modules 1 and 2 get
+# the same model. Each model's validity is the measured tilt
 # region of each P_agr level; the resolver keeps every module's targets inside its own region.
 # Then e.g.:  cascade resolve examples/chain_calibrated.yaml --pose 0.01 0.02 0.5
 name: pneutrunk_calibrated_3

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -60,6 +61,14 @@ def register(subparsers: Subcommands) -> None:
     parser.add_argument("--region-window-bar", type=float, default=d_region.window_bar,
                         help="half width of the P_agr window of each level's hull [bar] "
                              "(default %(default)s: half the paper's level step)")
+    parser.add_argument("--runs", choices=("consistent", "all"), default="consistent",
+                        help="consistent: where the file holds several sweeps (a set point "
+                             "measured again starts a new run) whose tilts disagree on the set "
+                             "points they share, keep the later one and drop the earlier, each "
+                             "dropped run reported; all: fit every row")
+    parser.add_argument("--run-agreement-deg", type=float, default=d_region.agreement_deg,
+                        help="largest RMS tilt difference per axis of two runs that agree "
+                             "[deg] (default %(default)s: the lab's sensor step)")
     parser.add_argument("--report", help="write the accuracy report (JSON) here")
     parser.add_argument("--plots", help="directory for the PNG plots: Algorithm 1 vs model, and "
                                         "the validity region of each level over the cloud")
@@ -73,10 +82,12 @@ class _RegionDefaults:
     """The region defaults, read when the parser is built (no import at module load)."""
 
     def __init__(self) -> None:
+        from pneutrunk.modules.calibration.runs import DEFAULT_AGREEMENT_DEG
         from pneutrunk.modules.calibration.validity import DEFAULT_MARGIN_DEG, DEFAULT_WINDOW_BAR
 
         self.margin_deg = DEFAULT_MARGIN_DEG
         self.window_bar = DEFAULT_WINDOW_BAR
+        self.agreement_deg = DEFAULT_AGREEMENT_DEG
 
 
 def parse_levels(text: str) -> tuple[float, ...]:
@@ -105,6 +116,16 @@ def _validity_summary(validity) -> dict:  # noqa: ANN001 - a calibration Validit
     return out
 
 
+def _figures_line(label: str, fig) -> str:  # noqa: ANN001 - a report ValidityFigures
+    trips = ", ".join(f"{lv} bar {t['rms_deg']} deg over {t['grid_points']} nodes"
+                      for lv, t in fig.round_trip.items())
+    return (f"{label} at P_agr {fig.p_agr_band_bar[0]:g}-{fig.p_agr_band_bar[1]:g} bar, "
+            f"|alpha| <= {fig.tilt_limit_deg:g} deg: {fig.points}, {fig.inside_fraction:.1%} "
+            f"inside the validity, mean |dP| {fig.mean_abs_error_bar:.3f} bar (max "
+            f"{fig.max_abs_error_bar:.3f}); tilt round trip RMS (x, y) through a forward fit "
+            f"of the same points: {trips}")
+
+
 def run_calibrate(args: argparse.Namespace) -> int:
     """Run ``cascade calibrate``."""
     from pneutrunk.modules.calibration.algorithm1 import Algorithm1Params
@@ -119,12 +140,20 @@ def run_calibrate(args: argparse.Namespace) -> int:
         plot_algorithm1_vs_model,
         plot_validity_regions,
     )
+    from pneutrunk.modules.calibration.runs import select_consistent_runs
 
     sheet: str | int = int(args.sheet) if args.sheet.isdigit() else args.sheet
     cloud = load_point_cloud(args.cloud, args.columns, header=args.header,
                              drop_invalid=args.drop_invalid, sheet=sheet)
     for dropped in cloud.dropped:
         print(f"cascade calibrate: dropped {args.cloud} {dropped}", file=sys.stderr)
+    all_rows = cloud
+    runs = select_consistent_runs(cloud, args.run_agreement_deg)
+    if args.runs == "consistent":
+        cloud = runs.cloud
+        for line in runs.messages():
+            print(f"cascade calibrate: {args.cloud} {line} (--runs all keeps every row)",
+                  file=sys.stderr)
     settings = CalibrationSettings(
         levels_bar=parse_levels(args.levels),
         grid=ReferenceGrid(-args.grid_limit_deg, args.grid_limit_deg, args.grid_step_deg),
@@ -140,10 +169,15 @@ def run_calibrate(args: argparse.Namespace) -> int:
 
     result = calibrate(cloud, settings, progress)
     bar.close()
-    model = result.model
+    model = dataclasses.replace(result.model, provenance={
+        **result.model.provenance,
+        "runs": {**runs.to_dict(), "selection": args.runs,
+                 "rows_used": cloud.size, "rows_in_file": all_rows.size}})
     Path(args.output).parent.mkdir(parents=True, exist_ok=True)
     model.save(args.output)
     summary = {"output": args.output, "points": cloud.size, "dropped_rows": len(cloud.dropped),
+               "runs_dropped": [r.to_dict() for r in runs.runs if r.number in runs.dropped]
+               if args.runs == "consistent" else [],
                "validity": _validity_summary(model.validity),
                "levels_dropped_bar": list(result.dropped_levels_bar),
                "algorithm1_s": round(result.algorithm1_s, 3),
@@ -154,7 +188,8 @@ def run_calibrate(args: argparse.Namespace) -> int:
 
         report = build_report(model, cloud, settings,
                               anfis=None if args.no_anfis else AnfisSettings(),
-                              plot_dir=args.plots)
+                              plot_dir=args.plots,
+                              all_rows=all_rows if all_rows.size != cloud.size else None)
         Path(args.report).parent.mkdir(parents=True, exist_ok=True)
         Path(args.report).write_text(json.dumps(report.to_dict(), indent=1) + "\n")
         summary["report"] = args.report
@@ -189,15 +224,10 @@ def run_calibrate(args: argparse.Namespace) -> int:
                                  err.points, err.max_abs_bar[k], err.mean_abs_bar[k]))
         print(format_table(("P_agr [bar]", "model", "bellows", "points", "max |e| [bar]",
                             "mean |e| [bar]"), rows))
-        fig = report.validity_figures
-        if fig is not None:
-            trips = ", ".join(f"{lv} bar {t['rms_deg']} deg over {t['grid_points']} nodes"
-                              for lv, t in fig.round_trip.items())
-            print(f"own points at P_agr {fig.p_agr_band_bar[0]:g}-{fig.p_agr_band_bar[1]:g} "
-                  f"bar, |alpha| <= {fig.tilt_limit_deg:g} deg: {fig.points}, "
-                  f"{fig.inside_fraction:.1%} inside the validity, mean |dP| "
-                  f"{fig.mean_abs_error_bar:.3f} bar (max {fig.max_abs_error_bar:.3f}); tilt "
-                  f"round trip RMS (x, y): {trips}")
+        for label, fig in (("rows calibrated on", report.validity_figures),
+                           ("every row of the file", report.validity_figures_all_rows)):
+            if fig is not None:
+                print(_figures_line(label, fig))
         print(f"report written to {args.report}")
     if summary.get("plot"):
         print(f"plot written to {summary['plot']}")

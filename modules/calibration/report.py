@@ -130,6 +130,10 @@ class CalibrationReport:
         plot: Path of the sine-reference plot, if written.
         validity_figures: The cloud's own points against the validity and the model
             (:func:`validity_figures`), when the cloud covers their band.
+        validity_figures_all_rows: The same on every row of the file, when the model was
+            calibrated on part of it (runs that disagree dropped,
+            :mod:`pneutrunk.modules.calibration.runs`); its round trip runs through a
+            forward fit of every row.
     """
 
     source: str
@@ -143,6 +147,7 @@ class CalibrationReport:
     timings_s: dict = field(default_factory=dict)
     plot: str | None = None
     validity_figures: ValidityFigures | None = None
+    validity_figures_all_rows: ValidityFigures | None = None
 
     def to_dict(self) -> dict:
         """JSON-ready dictionary."""
@@ -497,7 +502,8 @@ def build_report(model: FeedForwardModel, cloud: PointCloud,
                  settings: CalibrationSettings = DEFAULT_SETTINGS,
                  report: ReportSettings = ReportSettings(),
                  anfis: AnfisSettings | None = DEFAULT_ANFIS,
-                 plot_dir: str | Path | None = None) -> CalibrationReport:
+                 plot_dir: str | Path | None = None,
+                 all_rows: PointCloud | None = None) -> CalibrationReport:
     """Measure a calibrated model against its cloud.
 
     Args:
@@ -507,6 +513,8 @@ def build_report(model: FeedForwardModel, cloud: PointCloud,
         report: Bands, held-out split and round-trip settings of the measurement.
         anfis: ANFIS settings (trained on the band of its settings); ``None`` skips it.
         plot_dir: Directory of the PNG plot (``None``: no plot).
+        all_rows: Every row of the file, when ``cloud`` is part of it: its figures are
+            reported beside the cloud's.
 
     Returns:
         The report.
@@ -569,13 +577,23 @@ def build_report(model: FeedForwardModel, cloud: PointCloud,
                                             settings))
         timings["plot"] = round(time.perf_counter() - t0, 3)
     v = model.validity
-    try:
-        figures = validity_figures(model, cloud, forward_degree=forward_degree,
-                                   pressure_max_bar=pressure_max_bar)
-    except InvalidInputError:   # the cloud does not cover the band
-        figures = None
+    figures, figures_all = (_figures_or_none(model, c, forward_degree, pressure_max_bar)
+                            for c in (cloud, all_rows))
     return CalibrationReport(
         cloud.source, cloud.sha256, cloud.size,
         {"p_agr_range_bar": list(v.p_agr_range_bar), "tilt_x_range_deg":
          list(v.tilt_x_range_deg), "tilt_y_range_deg": list(v.tilt_y_range_deg)},
-        bands, heldout_fraction, forward_degree, anfis_info, timings, plot, figures)
+        bands, heldout_fraction, forward_degree, anfis_info, timings, plot, figures,
+        figures_all)
+
+
+def _figures_or_none(model: FeedForwardModel, cloud: PointCloud | None, forward_degree: int,
+                     pressure_max_bar: float) -> ValidityFigures | None:
+    """:func:`validity_figures`, or ``None`` without a cloud or when it misses the band."""
+    if cloud is None:
+        return None
+    try:
+        return validity_figures(model, cloud, forward_degree=forward_degree,
+                                pressure_max_bar=pressure_max_bar)
+    except InvalidInputError:   # the cloud does not cover the band
+        return None

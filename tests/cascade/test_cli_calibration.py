@@ -167,6 +167,29 @@ def test_calibrate_real_file_as_it_is(tmp_path, capsys):
     assert summary["validity"]["region_levels"] >= 6
 
 
+
+def test_calibrate_drops_an_earlier_run_that_the_later_contradicts(cloud_csv, tmp_path, capsys):
+    cloud = load_point_cloud(cloud_csv)
+    twice = tmp_path / "twice.csv"
+    # The same set points measured again, 3 deg off in alpha_x: the module changed between.
+    PointCloud.from_arrays(np.r_[cloud.tilts_deg + [3.0, 0.0], cloud.tilts_deg],
+                           np.r_[cloud.pressures_bar, cloud.pressures_bar]).save_csv(twice)
+    out = tmp_path / "m.json"
+    assert main(["calibrate", str(twice), "-o", str(out), *FAST, "--json"]) == 0
+    captured = capsys.readouterr()
+    (line,) = captured.err.strip().splitlines()
+    n = cloud.size
+    assert f"rows 2-{n + 1} (run 1 of 2, {n} points) dropped: {n} of their set points" in line
+    assert "3.00/0.00 deg RMS (x/y) apart" in line and "--runs all" in line
+    summary = json.loads(captured.out)
+    assert summary["points"] == n and summary["runs_dropped"][0]["rows"] == [2, n + 1]
+    runs = FeedForwardModel.load(out).provenance["runs"]
+    assert runs["dropped"] == [1] and runs["rows_used"] == n and runs["rows_in_file"] == 2 * n
+    assert main(["calibrate", str(twice), "-o", str(out), *FAST, "--runs", "all",
+                 "--json"]) == 0
+    captured = capsys.readouterr()
+    assert captured.err == "" and json.loads(captured.out)["points"] == 2 * n
+
 # -- cascade sweep --config: on the module's adapter, resumable ------------------------------
 
 CHAIN_1 = """name: sweep_1
@@ -371,9 +394,10 @@ def calibrated_chain(tmp_path_factory):
     shutil.copy(REPO_ROOT / "examples" / "chain_calibrated.yaml", yaml_path)
     for k in (1, 2, 3):
         # A 0.25 deg grid (the documented command uses the paper's 0.05 deg): 25x faster.
+        # --runs all, as documented: data1 and data2 differ from data3 only in their first run.
         assert main(["calibrate", str(data / f"data{k}.xlsx"), "--columns", LAB, "-o",
                      str(tmp / "calibrated" / f"module_{k}.json"), "--grid-step-deg", "0.25",
-                     "--json"]) == 0
+                     "--runs", "all", "--json"]) == 0
     return yaml_path
 
 

@@ -11,6 +11,7 @@ from pneutrunk.modules.calibration.feedforward import FeedForwardFileError, Feed
 from pneutrunk.modules.calibration.pointcloud import load_point_cloud
 from pneutrunk.modules.calibration.regression import CalibrationSettings, ReferenceGrid, calibrate
 from pneutrunk.modules.calibration.report import validity_figures
+from pneutrunk.modules.calibration.runs import select_consistent_runs
 from pneutrunk.modules.calibration.validity import (
     ChainRegions,
     TiltRegion,
@@ -122,22 +123,23 @@ def test_malformed_region_is_refused(tmp_path, two_levels):
 LAB = "p1_bar,p2_bar,p3_bar,alpha_x_deg,alpha_y_deg,skip"
 
 
-# The tilt round trip (<= 0.35 deg RMS per axis) holds at these levels only: at 6 bar data1 and
-# data2 give 0.65/0.58 and 0.88/1.19 deg, data2 at 9 bar 0.27/0.36 deg. The model's own first
-# step (a quadratic per level of Algorithm 1's output) gives the same there: Algorithm 1
-# regresses pressures on the noisy tilts (1.7-2 deg RMS around 6 bar), which flattens the map.
-ROUND_TRIP_HOLDS = {"data1": ("9",), "data2": (), "data3": ("6", "9")}
-
-
 @pytest.mark.parametrize("name", ["data1", "data2", "data3"])
 def test_real_clouds_own_points_are_inside_and_accurate(data_dir, name):
-    """Issue 9 on the lab's clouds (a 0.25 deg grid here; the report uses the paper's 0.05)."""
-    cloud = load_point_cloud(data_dir / f"{name}.xlsx", LAB)
+    """Issue 9 on the lab's clouds (a 0.25 deg grid here; the report uses the paper's 0.05).
+
+    Calibrated as ``cascade calibrate`` does: on the runs that agree (data1 and data2 start with
+    a 0-3 bar sweep that the rest of the file contradicts by 3.5-6 deg RMS, see
+    :mod:`pneutrunk.modules.calibration.runs`). The validity and the pressures are judged on
+    every row of the file; the round trip through a forward fit of the rows calibrated on.
+    """
+    every_row = load_point_cloud(data_dir / f"{name}.xlsx", LAB)
+    cloud = select_consistent_runs(every_row).cloud
     model = calibrate(cloud, CalibrationSettings(grid=ReferenceGrid(-10, 10, 0.25))).model
     fig = validity_figures(model, cloud)
-    print(name, fig)
-    assert fig.points > 800
-    assert fig.inside_fraction >= 0.97
-    assert fig.mean_abs_error_bar <= 0.10
-    for level in ROUND_TRIP_HOLDS[name]:
+    fig_all = validity_figures(model, every_row)
+    print(name, fig, fig_all)
+    assert fig_all.points > 900
+    assert fig_all.inside_fraction >= 0.97
+    assert fig_all.mean_abs_error_bar <= 0.10
+    for level in ("6", "9"):
         assert max(fig.round_trip[level]["rms_deg"]) <= 0.35, (level, fig.round_trip)
