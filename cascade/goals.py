@@ -199,21 +199,35 @@ class AxisGoal(_GoalBase):
         object.__setattr__(self, "axis", tuple(_unit(self.axis, "axis")))
         object.__setattr__(self, "tool_axis", tuple(_unit(self.tool_axis, "tool_axis")))
 
+    @functools.cached_property
+    def _axes(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.array(self.axis), np.array(self.tool_axis)
+
     def error_term(self, pose: pin.SE3, jac6: np.ndarray) -> ErrorTerm:
         """Error term (position rows, then ``axis - R tool_axis`` rows)."""
         e_p, j_p = self._position_rows(pose, jac6)
-        z = pose.rotation @ np.asarray(self.tool_axis)
-        a = np.asarray(self.axis)
+        a, tool = self._axes
+        z = pose.rotation @ tool
         j_z = -pin.skew(z) @ jac6[3:]       # d(R t) = omega x (R t)
-        angle = math.atan2(float(np.linalg.norm(np.cross(z, a))), float(z @ a))
         return ErrorTerm(np.concatenate((e_p, a - z)), np.concatenate((j_p, j_z)),
-                         _POSITION_ROWS, float(np.sqrt(e_p @ e_p)), angle)
+                         _POSITION_ROWS, math.sqrt(e_p @ e_p), _angle_between(z, a))
 
     def orientation_error_rad(self, pose: pin.SE3) -> float:
         """Angle between the tool axis and the target direction [rad]."""
-        z = pose.rotation @ np.asarray(self.tool_axis)
-        a = np.asarray(self.axis)
-        return float(math.atan2(np.linalg.norm(np.cross(z, a)), float(z @ a)))
+        a, tool = self._axes
+        return _angle_between(pose.rotation @ tool, a)
+
+
+def _angle_between(u: np.ndarray, v: np.ndarray) -> float:
+    """Angle between two 3-vectors [rad], by ``atan2(|u x v|, u . v)`` (exact near 0 and pi).
+
+    The cross product in plain floats: ``numpy.cross`` costs about 30 us per call here, more
+    than the rest of a goal's error term.
+    """
+    ux, uy, uz = float(u[0]), float(u[1]), float(u[2])
+    vx, vy, vz = float(v[0]), float(v[1]), float(v[2])
+    cx, cy, cz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+    return math.atan2(math.sqrt(cx * cx + cy * cy + cz * cz), ux * vx + uy * vy + uz * vz)
 
 
 Goal = PositionGoal | PoseGoal | AxisGoal
