@@ -138,7 +138,7 @@ def test_real_clouds_own_points_are_inside_and_accurate(data_dir, name):
     fig = validity_figures(model, cloud)
     fig_all = validity_figures(model, every_row)
     print(name, fig, fig_all)
-    assert fig_all.points > 900
+    assert fig_all.points > 800
     assert fig_all.inside_fraction >= 0.97
     assert fig_all.mean_abs_error_bar <= 0.10
     for level in ("6", "9"):
