@@ -399,15 +399,16 @@ class ResolverQP:
         ok = _usable(status_value, x)
         if ok and self.settings.refine_active_set:
             refined = self.refine(y)
-            if refined is None:
+            if refined is None and self._clock() < self._deadline_s:
                 # No clean active set at the loose tolerance: finish the ADMM (warm-started
-                # from where it stopped) at the tight one.
+                # from where it stopped) at the tight one (out of time, the loose iterate is
+                # the proposal: the resolver checks every step against the model anyway).
                 self._set_tolerances(self.settings.fallback_eps, self.settings.fallback_eps)
                 status_value, status, x, y, more = self._osqp()
                 self._set_tolerances(self.settings.eps_abs, self.settings.eps_rel)
                 admm += more
                 ok = _usable(status_value, x)
-            else:
+            elif refined is not None:
                 x, status = refined, f"{status}, active set refined"
                 self.refined += 1
         if not ok:
@@ -458,6 +459,9 @@ class ResolverQP:
             return self.settings.max_iter
         left_s = self._deadline_s - self._clock()
         allowed = int(left_s / self.admm_iteration_s) if left_s > 0.0 else 0
+        # Rounded down to a power of two: the cap then changes seldom, and every change is
+        # an OSQP update_settings call (about 0.1 ms).
+        allowed = 1 << (allowed.bit_length() - 1) if allowed > 0 else 0
         return min(self.settings.max_iter, max(_MIN_ADMM_ITERATIONS, allowed))
 
     def _osqp(self) -> tuple:
