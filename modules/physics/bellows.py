@@ -101,6 +101,12 @@ def play_update(slider_m, height_m, half_width_m):
     return np.minimum(np.maximum(slider_m, height_m - half_width_m), height_m + half_width_m)
 
 
+def creep_relaxation(dt_s: float, time_s: float) -> float:
+    """Implicit-Euler relaxation per step ``(dt/T)/(1 + dt/T)`` of a Maxwell arm."""
+    g = dt_s / time_s
+    return g / (1.0 + g)
+
+
 @register_jitable
 def creep_update(creep_m, height_m, relaxation):
     """Maxwell arm: the dashpot position relaxes towards the height (implicit Euler).

@@ -23,9 +23,11 @@ from pneutrunk.modules.kinematics import chain_kinematics
 from pneutrunk.modules.physics.forces import (
     BELLOWS_STATE_DTYPE,
     MOTION_DTYPE,
+    RELAXATION_DTYPE,
     bellows_torques,
     chain_records,
     integrate,
+    relaxation_records,
 )
 from pneutrunk.modules.physics.multibody import ChainModel
 from pneutrunk.modules.physics.regulator import RegulatorBank
@@ -62,7 +64,7 @@ class BellowsForceModel:
     def __init__(self, chain: ChainModel) -> None:
         self.module_count = n = chain.module_count
         self.geometry, self.bellows, self.joints = chain_records(chain.profiles)
-        self._relaxed = np.ones(n)
+        self._relaxed = np.ones(n, dtype=RELAXATION_DTYPE)
         self._fitting_m = self.bellows["fitting_length_m"][:, None].copy()
         self._motion = np.zeros(n, dtype=MOTION_DTYPE)
         self._static_state = np.zeros((n, 3), dtype=BELLOWS_STATE_DTYPE)
@@ -81,7 +83,8 @@ class BellowsForceModel:
             pressure_bar: ``(N, 3)`` pressures [bar].
             state: ``(N, 3)`` bellows states
                 (:data:`~pneutrunk.modules.physics.forces.BELLOWS_STATE_DTYPE`).
-            creep_relaxation: ``(N,)`` creep relaxation per step.
+            creep_relaxation: ``(N,)`` creep relaxations per step
+                (:data:`~pneutrunk.modules.physics.forces.RELAXATION_DTYPE`).
             update_state: Write the new slider and creep states back.
         """
         bellows_torques(self.geometry, self.bellows, self.joints, motion, pressure_bar, state,
@@ -98,6 +101,8 @@ class BellowsForceModel:
         motion, state = self._motion, self._static_state
         motion["tilt_rad"] = tilts_rad
         motion["rate_rad_s"] = 0.0
+        motion["friction_slider_rad"] = tilts_rad  # joint friction and bending creep relaxed
+        motion["bending_creep_rad"] = tilts_rad
         state["slider_m"] = self.heights(tilts_rad) if slider_m is None else slider_m
         bellows_torques(self.geometry, self.bellows, self.joints, motion,
                         np.ascontiguousarray(pressure_bar, dtype=float), state, self._relaxed,
@@ -131,8 +136,7 @@ class ChainDynamics:
         n = chain.module_count
         self._idx = chain.tilt_q_index
         self._flat_idx = chain.tilt_q_index.reshape(-1)
-        creep_time = np.array([p.bellows.creep_time_s for p in chain.profiles])
-        self._creep_relaxation = (self.dt_s / creep_time) / (1.0 + self.dt_s / creep_time)
+        self._creep_relaxation = relaxation_records(chain.profiles, self.dt_s)
         self._motion = np.zeros(n, dtype=MOTION_DTYPE)
         # Field views made once: the step writes through them at 1 kHz.
         self._tilt_view = self._motion["tilt_rad"]
@@ -202,11 +206,13 @@ class ChainDynamics:
         self.q = self.chain.tilts_to_q(tilts)
         self.v = np.zeros(self.model.nv)
         pressure = np.zeros((n, 3)) if pressure_bar is None else np.asarray(pressure_bar, float)
-        self.regulators.pressure_bar[:] = pressure
         self.setpoint_bar[:] = pressure
         z = self.forces.heights(tilts)
         self.slider_m = z.copy() if slider_m is None else np.array(slider_m, dtype=float)
         self.creep_m = z.copy()
+        self._motion["friction_slider_rad"] = tilts  # joint friction and creep relaxed at rest
+        self._motion["bending_creep_rad"] = tilts
+        self.regulators.reset(pressure)
         self.time_s = 0.0
 
     def set_setpoints(self, pressure_bar: np.ndarray) -> None:

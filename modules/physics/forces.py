@@ -27,24 +27,40 @@ from pneutrunk.modules.kinematics import bellows_length_and_jacobian, geometry_r
 from pneutrunk.modules.physics.bellows import (
     axial_force,
     bellows_records,
+    creep_relaxation,
     creep_update,
     play_update,
 )
 from pneutrunk.modules.profile.parameters import ModuleProfile, RegulatorParams
 
 #: The module's joint elements: bending stiffness [N m/rad], joint damping [N m s/rad],
-#: stop stiffness [N m/rad] and the tilt limits ``[[x_lo, x_hi], [y_lo, y_hi]]`` [rad].
+#: stop stiffness [N m/rad], the tilt limits ``[[x_lo, x_hi], [y_lo, y_hi]]`` [rad], and the
+#: joint friction's pre-sliding stiffness [N m/rad] and play half width (Coulomb torque over
+#: that stiffness) [rad], and the stiffness of the bending's viscoelastic arm [N m/rad].
 JOINT_DTYPE = np.dtype([
     ("bending_stiffness_nm_per_rad", np.float64),
     ("joint_damping_nm_s_per_rad", np.float64),
     ("stop_stiffness_nm_per_rad", np.float64),
     ("tilt_limits_rad", np.float64, (2, 2)),
+    ("friction_presliding_nm_per_rad", np.float64),
+    ("friction_half_width_rad", np.float64),
+    ("bending_creep_stiffness_nm_per_rad", np.float64),
 ], align=True)
-#: Per module: tilts ``(alpha_x, alpha_y)`` [rad] and rates [rad/s] in, torques [N m] out.
+#: Per module: tilts ``(alpha_x, alpha_y)`` [rad] and rates [rad/s] in, torques [N m] out,
+#: and per axis the joint friction's play-element memory and the bending creep's dashpot
+#: position [rad] (states kept between steps).
 MOTION_DTYPE = np.dtype([
     ("tilt_rad", np.float64, (2,)),
     ("rate_rad_s", np.float64, (2,)),
     ("torque_nm", np.float64, (2,)),
+    ("friction_slider_rad", np.float64, (2,)),
+    ("bending_creep_rad", np.float64, (2,)),
+], align=True)
+#: Per module and step: implicit-Euler relaxation ``(dt/T)/(1 + dt/T)`` of the bellows'
+#: creep arm and of the bending's creep arm (1: fully relaxed, statics).
+RELAXATION_DTYPE = np.dtype([
+    ("bellows", np.float64),
+    ("bending", np.float64),
 ], align=True)
 #: Per bellows: play-operator slider [m], creep dashpot position [m], last axial force [N].
 BELLOWS_STATE_DTYPE = np.dtype([
@@ -77,6 +93,19 @@ def joint_records(profiles: Sequence[ModuleProfile]) -> np.ndarray:
         out[m]["joint_damping_nm_s_per_rad"] = p.joint_damping_nm_s_per_rad
         out[m]["stop_stiffness_nm_per_rad"] = p.stop_stiffness_nm_per_rad
         out[m]["tilt_limits_rad"] = p.tilt_limits_rad
+        out[m]["friction_presliding_nm_per_rad"] = p.joint_friction_presliding_nm_per_rad
+        out[m]["friction_half_width_rad"] = (p.joint_friction_nm
+                                             / p.joint_friction_presliding_nm_per_rad)
+        out[m]["bending_creep_stiffness_nm_per_rad"] = p.bending_creep_stiffness_nm_per_rad
+    return out
+
+
+def relaxation_records(profiles: Sequence[ModuleProfile], dt_s: float) -> np.ndarray:
+    """The :data:`RELAXATION_DTYPE` records ``(N,)`` of the creep arms at step ``dt_s`` [s]."""
+    out = np.zeros(len(profiles), dtype=RELAXATION_DTYPE)
+    for m, p in enumerate(profiles):
+        out[m]["bellows"] = creep_relaxation(dt_s, p.bellows.creep_time_s)
+        out[m]["bending"] = creep_relaxation(dt_s, p.bending_creep_time_s)
     return out
 
 
@@ -108,13 +137,15 @@ def bellows_torques(geometry, bellows, joints, motion, pressure_bar, state, cree
         bellows: ``(N,)`` bellows records
             (:data:`~pneutrunk.modules.physics.bellows.BELLOWS_DTYPE`).
         joints: ``(N,)`` :data:`JOINT_DTYPE` records.
-        motion: ``(N,)`` :data:`MOTION_DTYPE` records; ``torque_nm`` is written [N m].
+        motion: ``(N,)`` :data:`MOTION_DTYPE` records; ``torque_nm`` is written [N m], the
+            joint friction and bending creep states only when ``update_state``.
         pressure_bar: ``(N, 3)`` bellows pressures [bar].
         state: ``(N, 3)`` :data:`BELLOWS_STATE_DTYPE` records; ``force_n`` is written, the
             slider and creep states only when ``update_state``.
-        creep_relaxation: ``(N,)`` implicit-Euler relaxation ``(dt/T)/(1 + dt/T)`` of the
-            creep arm; 1 means fully relaxed (statics).
-        update_state: Write the new slider and creep states back.
+        creep_relaxation: ``(N,)`` :data:`RELAXATION_DTYPE` records; 1 means fully relaxed
+            (statics).
+        update_state: Write the new slider, creep, joint friction and bending creep states
+            back.
     """
     for m in range(motion.shape[0]):
         module = geometry[m]
@@ -132,7 +163,7 @@ def bellows_torques(geometry, bellows, joints, motion, pressure_bar, state, cree
             length, jx, jy = bellows_length_and_jacobian(module, i, sx, cx, sy, cy)
             z = length - bell.fitting_length_m
             slider = play_update(state[m, i].slider_m, z, bell.play_half_width_m)
-            creep = creep_update(state[m, i].creep_m, z, creep_relaxation[m])
+            creep = creep_update(state[m, i].creep_m, z, creep_relaxation[m].bellows)
             force = axial_force(bell, pressure_bar[m, i], z, jx * rate[0] + jy * rate[1],
                                 slider, creep)
             if update_state:
@@ -145,6 +176,17 @@ def bellows_torques(geometry, bellows, joints, motion, pressure_bar, state, cree
             angle = tilt[a]
             t = ((tx if a == 0 else ty) - joint.bending_stiffness_nm_per_rad * angle
                  - joint.joint_damping_nm_s_per_rad * rate[a])
+            # Joint friction: the same play element as the bellows' hysteresis, on the tilt.
+            stuck = play_update(motion[m].friction_slider_rad[a], angle,
+                                joint.friction_half_width_rad)
+            t -= joint.friction_presliding_nm_per_rad * (angle - stuck)
+            # Bending creep: the same Maxwell arm as the bellows' creep, on the tilt.
+            bent = creep_update(motion[m].bending_creep_rad[a], angle,
+                                creep_relaxation[m].bending)
+            t -= joint.bending_creep_stiffness_nm_per_rad * (angle - bent)
+            if update_state:
+                motion[m].friction_slider_rad[a] = stuck
+                motion[m].bending_creep_rad[a] = bent
             lo = joint.tilt_limits_rad[a, 0]
             hi = joint.tilt_limits_rad[a, 1]
             if angle < lo or angle > hi:

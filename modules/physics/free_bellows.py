@@ -36,8 +36,7 @@ class FreeBellows:
         self.external_force_n = 0.0
         self._setpoint = np.zeros((1, 3))
         self._record = bellows.bellows_records([bellows_params]).view(np.recarray)[0]
-        g = dt_s / bellows_params.creep_time_s
-        self._creep_relaxation = g / (1.0 + g)
+        self._creep_relaxation = bellows.creep_relaxation(dt_s, bellows_params.creep_time_s)
 
     @property
     def pressure_bar(self) -> float:

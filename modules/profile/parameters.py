@@ -117,6 +117,9 @@ class RegulatorParams:
         working_max_bar: Upper end of the working range the setpoint is clamped to [bar].
         absolute_max_bar: Maximum rating of the bellows [bar].
         readback_noise_bar: Standard deviation of the pressure monitor output [bar].
+        dead_time_s: Transport delay from the setpoint to the regulated pressure (the
+            regulator's own loop and the tube to the bellows) [s]; rounded to whole
+            physics steps.
     """
 
     fill_time_constant_s: float = 0.06
@@ -126,6 +129,7 @@ class RegulatorParams:
     working_max_bar: float = 5.0
     absolute_max_bar: float = 7.0
     readback_noise_bar: float = 0.005
+    dead_time_s: float = 0.0
 
     def __post_init__(self) -> None:
         _validate_all_finite(self, "regulator.")
@@ -137,6 +141,8 @@ class RegulatorParams:
                  self.working_max_bar, f"must be in (0, absolute_max_bar={self.absolute_max_bar}]")
         _require(self.readback_noise_bar >= 0, p + "readback_noise_bar",
                  self.readback_noise_bar, "must be >= 0")
+        _require(0 <= self.dead_time_s <= 1.0, p + "dead_time_s", self.dead_time_s,
+                 "must be within 0-1 s")
 
 
 @dataclass(frozen=True)
@@ -203,6 +209,15 @@ class ModuleProfile:
         bending_stiffness_nm_per_rad: Bending resistance of the bellows, per axis [N m/rad].
         joint_damping_nm_s_per_rad: Viscous damping of the universal joint [N m s/rad].
         stop_stiffness_nm_per_rad: Stiffness of the mechanical stops [N m/rad].
+        joint_friction_nm: Coulomb friction torque of the universal joint, per axis [N m]
+            (a play element: the joint sticks until the torque on it exceeds this).
+        joint_friction_presliding_nm_per_rad: Pre-sliding stiffness of that friction
+            element [N m/rad] (it sticks within ``joint_friction_nm / this`` of where it
+            last slid).
+        bending_creep_stiffness_nm_per_rad: Stiffness of the viscoelastic (Maxwell) arm of
+            the bent bellows, per axis [N m/rad]: a tilt step first meets this stiffness on
+            top of the static ones, which then relaxes (statics are unchanged).
+        bending_creep_time_s: Relaxation time of that arm [s].
         bellows_order: Physical regulator channel of geometric bellows 1, 2, 3 (a
             permutation of (0, 1, 2)); the lab's PLC carries the same parameter.
         bellows: Bellows parameters.
@@ -225,6 +240,10 @@ class ModuleProfile:
     bending_stiffness_nm_per_rad: float = 1.0
     joint_damping_nm_s_per_rad: float = 0.3
     stop_stiffness_nm_per_rad: float = 300.0
+    joint_friction_nm: float = 0.0
+    joint_friction_presliding_nm_per_rad: float = 2000.0
+    bending_creep_stiffness_nm_per_rad: float = 0.0
+    bending_creep_time_s: float = 1.0
     bellows_order: tuple[int, int, int] = (0, 1, 2)
     bellows: BellowsParams = field(default_factory=BellowsParams)
     regulator: RegulatorParams = field(default_factory=RegulatorParams)
@@ -236,7 +255,8 @@ class ModuleProfile:
                      "plate_mass_kg", "plate_radius_m", "plate_thickness_m"):
             _require(getattr(self, name) > 0, name, getattr(self, name), "must be > 0")
         for name in ("cross_mass_kg", "bending_stiffness_nm_per_rad",
-                     "joint_damping_nm_s_per_rad", "stop_stiffness_nm_per_rad"):
+                     "joint_damping_nm_s_per_rad", "stop_stiffness_nm_per_rad",
+                     "joint_friction_nm", "bending_creep_stiffness_nm_per_rad"):
             _require(getattr(self, name) >= 0, name, getattr(self, name), "must be >= 0")
         _require(len(self.bellows_angles_deg) == 3, "bellows_angles_deg",
                  self.bellows_angles_deg, "needs exactly three angles")
@@ -256,6 +276,11 @@ class ModuleProfile:
             lo, hi = getattr(self, name)
             _require(lo < 0 < hi, name, (lo, hi), "must be (min, max) with min < 0 < max")
             _require(max(-lo, hi) < 80, name, (lo, hi), "must stay within +-80 deg")
+        _require(self.bending_creep_time_s > 0, "bending_creep_time_s",
+                 self.bending_creep_time_s, "must be > 0")
+        _require(self.joint_friction_presliding_nm_per_rad > 0,
+                 "joint_friction_presliding_nm_per_rad",
+                 self.joint_friction_presliding_nm_per_rad, "must be > 0")
         _require(sorted(self.bellows_order) == [0, 1, 2], "bellows_order", self.bellows_order,
                  "must be a permutation of (0, 1, 2)")
         nominal_height = self.joint_height_m + self.top_offset_m - self.bellows.fitting_length_m

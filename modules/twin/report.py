@@ -76,8 +76,13 @@ def tilt_extremes(profile: ModuleProfile, step_bar: float = 0.25,
                         float(t[:, 1].min()), float(t[:, 1].max()))
 
 
-def _step_response(profile: ModuleProfile, dt_s: float) -> tuple[float, float, float]:
-    """Rise time [s], overshoot [%] and 8-s return residual [mm] of a free bellows."""
+def free_bellows_step(profile: ModuleProfile, dt_s: float = 1e-3) -> tuple[float, float, float]:
+    """The paper's Fig. 5 on the twin: a free bellows stepped 0 -> 5 bar, then vented.
+
+    Returns:
+        Rise time to 95 % of the final extension [s], overshoot [%] and the distance from
+        the original height 8 s after venting [mm].
+    """
     bench = FreeBellows(profile.bellows, profile.regulator, dt_s)
     z0 = bench.height_m
     p_max = profile.pressure_max_bar
@@ -120,6 +125,6 @@ def measure_twin(profile: ModuleProfile, grid_step_bar: float = 0.25, dt_s: floa
                  progress: Callable[[int, int], None] | None = None) -> TwinReport:
     """Measure every figure of :class:`TwinReport` on the twin of ``profile``."""
     extremes = tilt_extremes(profile, grid_step_bar, progress)
-    rise, overshoot, residual = _step_response(profile, dt_s)
+    rise, overshoot, residual = free_bellows_step(profile, dt_s)
     width = _hysteresis_width(profile, dt_s)
     return TwinReport(profile.name, extremes, grid_step_bar, rise, overshoot, residual, width)

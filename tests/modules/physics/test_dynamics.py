@@ -1,5 +1,7 @@
 """Chain dynamics on Pinocchio: symmetry, settling, limits, coupling, wrenches, bad input."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -123,3 +125,52 @@ def test_chain_of_ten_is_stable(single):
     dyn.set_setpoints(rng.uniform(0, 5, size=(10, 3)))
     dyn.run(2.0)
     assert np.all(np.isfinite(dyn.q))
+
+
+def _module(**fields) -> ChainModel:
+    return ChainModel([dataclasses.replace(PNEUTRUNK, **fields)])
+
+
+def test_joint_friction_holds_a_small_change_and_yields_to_a_large_one():
+    # 2 N m of Coulomb friction: 0.05 bar more on bellows 1 (about 1.6 N m) does not move
+    # the joint beyond its pre-sliding band; 0.5 bar does, as on the frictionless joint.
+    sticky = ChainDynamics(_module(joint_friction_nm=2.0))
+    free = ChainDynamics(_module())
+    moves = {}
+    for name, dyn in (("sticky", sticky), ("free", free)):
+        dyn.set_setpoints(np.full((1, 3), 3.0))
+        dyn.run(3.0)
+        start = np.degrees(dyn.tilts_rad[0, 0])
+        dyn.set_setpoints(np.array([[3.05, 3.0, 3.0]]))
+        dyn.run(3.0)
+        small = np.degrees(dyn.tilts_rad[0, 0]) - start
+        dyn.set_setpoints(np.array([[3.5, 3.0, 3.0]]))
+        dyn.run(3.0)
+        moves[name] = (small, np.degrees(dyn.tilts_rad[0, 0]) - start)
+    pre_sliding_deg = np.degrees(2.0 / PNEUTRUNK.joint_friction_presliding_nm_per_rad)
+    assert abs(moves["sticky"][0]) <= 2 * pre_sliding_deg < abs(moves["free"][0])
+    assert moves["sticky"][1] == pytest.approx(moves["free"][1], abs=0.6)
+
+
+def test_bending_creep_slows_a_step_but_not_where_it_ends(statics):
+    creeping = ChainDynamics(_module(bending_creep_stiffness_nm_per_rad=300.0,
+                                     bending_creep_time_s=2.0))
+    pressures = np.array([[4.0, 2.0, 2.0]])
+    final = np.degrees(statics.solve(pressures).tilts_rad[0, 0])
+    creeping.set_setpoints(pressures)
+    creeping.run(0.5)
+    assert abs(np.degrees(creeping.tilts_rad[0, 0])) < 0.6 * abs(final)
+    creeping.run(30.0)
+    assert np.degrees(creeping.tilts_rad[0, 0]) == pytest.approx(final, abs=0.3)
+
+
+def test_reset_relaxes_friction_and_creep_at_the_new_tilt(statics):
+    dyn = ChainDynamics(_module(joint_friction_nm=2.0, bending_creep_stiffness_nm_per_rad=300.0))
+    dyn.set_setpoints(np.array([[0.5, 4.0, 1.0]]))
+    dyn.run(2.0)  # friction and creep now hold memories of another tilt
+    pressures = np.array([[4.0, 2.0, 1.5]])
+    eq = statics.solve(pressures)
+    dyn.reset(eq.tilts_rad, pressures)
+    dyn.run(1.0)
+    # At the static equilibrium, nothing stored pulls the joint away from it.
+    assert np.degrees(np.abs(dyn.tilts_rad - eq.tilts_rad)).max() < 0.05
