@@ -6,25 +6,43 @@ reference (several degrees at the base of a 6-module chain). Left to the integra
 sag is removed slowly (the integral gain of a heavily loaded module has to be low for
 stability, see :func:`integral_gain_scale`).
 
-:class:`LoadCompensation` computes, at the reference tilts, the static torque balance of the
-whole chain with the profile's bellows model
-(:class:`pneutrunk.modules.physics.dynamics.BellowsForceModel`, relaxed hysteresis) against
-Pinocchio's generalised gravity, and the pressure offsets
-``dP`` (three per module, summing to zero so the aggregate pressure is kept) that close it
-to first order: ``D dP = g(q) - tau_b(q, P_ff)`` with ``D = d tau_b / dP`` by finite
-differences. It runs at the task rate.
+What the controller knows (DESIGN 3.3a). This runs on the controller side, so it never
+evaluates the plant's force model (the twin's bellows, hysteresis, bending and joint terms).
+It uses what the controller declares, :class:`NominalModules`:
+
+- the calibrated feed-forward models: at ``P_ff(alpha, P_agr)`` a module alone on a level
+  base holds ``alpha``, so its bellows' torque there is the gravity torque of its own top
+  plate, ``tau_b(alpha, P_ff) = g_alone(alpha)``;
+- the nominal chain (geometry and masses: the Pinocchio model the resolver uses too) for the
+  gravity of the chain, ``g(q)``, and of each module alone;
+- the nominal bellows' spring law (eq. 4 and 8 of the declared profile, not the plant's) for
+  one thing only, the force per bar of each bellows at its height, which with the bellows
+  lengths' Jacobian (eq. 1) gives ``D = d tau_b / dP = J_l^T diag(dF/dP)``.
+
+The bellows' torque near the calibrated equilibrium is then
+``tau_b(alpha, P) = g_alone(alpha) + D (P - P_ff(alpha))``: the offsets ``dP`` (three per
+module, summing to zero so the aggregate pressure is kept) solve
+``D dP = g(q) - g_alone(alpha)``, and the bellows' tilt stiffness at fixed pressures is
+``D dP_ff/dalpha - dg_alone/dalpha`` (the feed-forward model's slope says how much pressure
+difference a degree takes). It runs at the task rate.
 """
 
 from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
 from pneutrunk.cascade.errors import CascadeError
+from pneutrunk.modules.calibration.feedforward import FeedForwardModel
 from pneutrunk.modules.control.base import FeedForward
-from pneutrunk.modules.physics.dynamics import BellowsForceModel
+from pneutrunk.modules.kinematics import chain_kinematics, geometry_records
+from pneutrunk.modules.physics.bellows import spring_force_n
 from pneutrunk.modules.physics.multibody import ChainModel
 
+#: Pressure step of the force-per-bar difference quotient [bar].
 _DP_BAR = 0.05
 #: Share of the bellows' own tilt stiffness a module keeps against the gravity gradient of the
 #: chain above it (its P_agr floor). 0.15 left the base of a 7-module chain so close to
@@ -32,6 +50,33 @@ _DP_BAR = 0.05
 #: delay; at 0.5 it decays (tuned on random reachable goals, seed 11, 4-7 modules).
 STIFFNESS_FLOOR_RATIO = 0.5
 _DA_RAD = 1e-3
+
+
+@dataclass(frozen=True)
+class NominalModules:
+    """What the controller side declares about the modules of a chain (DESIGN 3.3a).
+
+    Attributes:
+        chain: The nominal chain: the declared profiles' geometry and masses (Pinocchio), and
+            their bellows' spring law for the force per bar. A plant drawn around it
+            (:mod:`pneutrunk.modules.twin.plant`) is never passed here.
+        feedforward: The calibrated feed-forward model of every module, base to tip.
+    """
+
+    chain: ChainModel
+    feedforward: tuple[FeedForwardModel, ...]
+
+    def __post_init__(self) -> None:
+        if len(self.feedforward) != self.chain.module_count:
+            raise CascadeError(f"{len(self.feedforward)} feed-forward models for "
+                               f"{self.chain.module_count} modules")
+
+    @classmethod
+    def of(cls, chain: ChainModel,
+           feedforward: Sequence[FeedForward | FeedForwardModel]) -> NominalModules:
+        """From the chain and each module's feed-forward (evaluators or models)."""
+        return cls(chain, tuple(f.model if isinstance(f, FeedForward) else f
+                                for f in feedforward))
 
 
 class CannotStandError(CascadeError):
@@ -60,7 +105,7 @@ class LoadCompensation:
     """Pressure offsets that balance gravity at the reference tilts.
 
     Args:
-        chain: The chain model (profiles, Pinocchio model).
+        nominal: What the controller declares (never the plant's parameters).
         max_offset_bar: Largest offset per bellows [bar].
         damping_ratio: Damping ratio the sway damping aims at per module (0: none).
         max_damped_rad_s: Above this sway frequency the damping ratio rolls off as
@@ -70,16 +115,24 @@ class LoadCompensation:
             their 0.8-1.6 Hz sway without (tuned on random reachable goals, seed 11).
     """
 
-    def __init__(self, chain: ChainModel, max_offset_bar: float = 1.5,
+    def __init__(self, nominal: NominalModules, max_offset_bar: float = 1.5,
                  damping_ratio: float = 1.5, max_damped_rad_s: float = 5.0) -> None:
+        chain = nominal.chain
+        self.nominal = nominal
         self.chain = chain
         self.model = chain.model
         self.data = chain.model.createData()
-        self.forces = BellowsForceModel(chain)
         self.max_offset_bar = float(max_offset_bar)
         self._idx = chain.tilt_q_index
         self.damping_ratio = float(damping_ratio)
         self.max_damped_rad_s = float(max_damped_rad_s)
+        self._geometry = geometry_records(chain.profiles)
+        self._bellows = [p.bellows for p in chain.profiles]
+        self._fitting_m = np.array([[b.fitting_length_m] for b in self._bellows])
+        self._feedforward = [FeedForward(m) for m in nominal.feedforward]
+        # Each module alone on a level base: what its feed-forward model was calibrated on.
+        self._alone = [ChainModel([p]) for p in chain.profiles]
+        self._alone_data = [a.model.createData() for a in self._alone]
         data = chain.model.createData()
         m = pin.crba(chain.model, data, np.zeros(chain.model.nq))
         self.inertia_kg_m2 = np.array([0.5 * (m[i, i] + m[j, j]) for i, j in self._idx])
@@ -90,8 +143,44 @@ class LoadCompensation:
         self.damping_nm_s_per_rad = np.zeros(chain.module_count)
 
     def _gravity(self, tilts: np.ndarray) -> np.ndarray:
+        """Generalised gravity of the chain at the tilts' joints ``(N, 2)`` [N m]."""
         q = self.chain.tilts_to_q(tilts)
         return pin.computeGeneralizedGravity(self.model, self.data, q)[self._idx]
+
+    def _gravity_alone(self, tilts: np.ndarray) -> np.ndarray:
+        """Gravity torque of each module alone on a level base ``(N, 2)`` [N m]."""
+        out = np.empty((tilts.shape[0], 2))
+        for k, (alone, data) in enumerate(zip(self._alone, self._alone_data, strict=True)):
+            q = alone.tilts_to_q(tilts[k:k + 1])
+            out[k] = pin.computeGeneralizedGravity(alone.model, data, q)[alone.tilt_q_index[0]]
+        return out
+
+    def torque_per_bar(self, tilts_rad: np.ndarray, pressures_bar: np.ndarray) -> np.ndarray:
+        """``D = d tau_b / dP`` ``(N, 2, 3)`` [N m/bar] of the nominal bellows.
+
+        The force per bar of each bellows at its height (the declared spring law, eq. 4
+        and 8) through the lengths' Jacobian (eq. 1): ``tau = J_l^T F`` by virtual work.
+        """
+        tilts = np.ascontiguousarray(tilts_rad, dtype=float)
+        p = np.asarray(pressures_bar, dtype=float)
+        _, lengths, jac = chain_kinematics(self._geometry, tilts)
+        heights = lengths - self._fitting_m
+        force_per_bar = np.array([
+            (spring_force_n(b, p[k] + _DP_BAR, heights[k])
+             - spring_force_n(b, np.maximum(p[k] - _DP_BAR, 0.0), heights[k]))
+            / (p[k] + _DP_BAR - np.maximum(p[k] - _DP_BAR, 0.0))
+            for k, b in enumerate(self._bellows)])
+        return np.transpose(jac, (0, 2, 1)) * force_per_bar[:, None, :]
+
+    def _feedforward_slope(self, tilts: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """``dP_ff/dalpha`` ``(N, 3, 2)`` [bar/rad] at the level ``sum(P)`` of each module."""
+        out = np.empty((tilts.shape[0], 3, 2))
+        deg = np.degrees(tilts)
+        for k, ff in enumerate(self._feedforward):
+            level, _ = ff.level_and_spread(float(p[k].sum()))
+            jac = ff.model.jacobian(deg[k, 0], deg[k, 1], level)
+            out[k] = np.degrees(1.0) * jac.dp_dalpha_bar_per_deg
+        return out
 
     def offsets_bar(self, tilts_rad: np.ndarray, pressures_bar: np.ndarray,
                     refresh: bool = True) -> np.ndarray:
@@ -108,14 +197,9 @@ class LoadCompensation:
         p = np.ascontiguousarray(pressures_bar, dtype=float)
         n = tilts.shape[0]
         gravity = self._gravity(tilts)
-        heights = self.forces.heights(tilts)
-        b0 = self.forces.static_torques(tilts, p, heights)
+        alone = self._gravity_alone(tilts)
         if refresh or not self._mapped:
-            d = np.empty((n, 2, 3))
-            for i in range(3):  # gravity does not depend on the pressures
-                pi = p.copy()
-                pi[:, i] += _DP_BAR
-                d[:, :, i] = (self.forces.static_torques(tilts, pi, heights) - b0) / _DP_BAR
+            d = self.torque_per_bar(tilts, p)
             a = np.concatenate([d, np.ones((n, 1, 3))], axis=1)
             try:
                 self._balance = np.linalg.inv(a)
@@ -124,7 +208,7 @@ class LoadCompensation:
                 self._mapped = False
                 return np.zeros_like(p)
             self._mapped = True
-            total, bellows = self._tilt_stiffness(tilts, p, gravity, b0)
+            total, bellows = self._tilt_stiffness(tilts, p, d, gravity, alone)
             # A module near buckling (gravity eating its stiffness) needs the damping most:
             # size it on at least a fraction of the bellows' own stiffness.
             stiffness = np.maximum(total, STIFFNESS_FLOOR_RATIO * np.maximum(bellows, 0.0))
@@ -135,7 +219,8 @@ class LoadCompensation:
             # (omega_max / omega)^2.
             rolloff = np.minimum(1.0, (self.max_damped_rad_s / np.maximum(omega, 1e-9)) ** 2)
             self.damping_nm_s_per_rad = c * rolloff
-        rhs = np.concatenate([gravity - b0, np.zeros((n, 1))], axis=1)
+        # At the feed-forward pressures the bellows carry the module's own plate only.
+        rhs = np.concatenate([gravity - alone, np.zeros((n, 1))], axis=1)
         dp = np.einsum("nij,nj->ni", self._balance, rhs)
         return np.clip(dp, -self.max_offset_bar, self.max_offset_bar)
 
@@ -143,31 +228,39 @@ class LoadCompensation:
                        ) -> tuple[np.ndarray, np.ndarray]:
         """Tilt stiffness of every module about its own joints (mean of x and y) [N m/rad].
 
+        Args:
+            tilts_rad: Tilts ``(N, 2)`` [rad].
+            pressures_bar: The feed-forward pressures at those tilts ``(N, 3)`` [bar] (their
+                sum is the level whose feed-forward slope is used).
+
         Returns:
             ``(with_gravity, bellows_only)``, each ``(N,)``: the first includes the gravity
             gradient of the chain above (negative: the module buckles without feedback).
         """
         tilts = np.ascontiguousarray(tilts_rad, dtype=float)
         p = np.ascontiguousarray(pressures_bar, dtype=float)
-        return self._tilt_stiffness(tilts, p, self._gravity(tilts),
-                                    self.forces.static_torques(tilts, p))
+        return self._tilt_stiffness(tilts, p, self.torque_per_bar(tilts, p),
+                                    self._gravity(tilts), self._gravity_alone(tilts))
 
-    def _tilt_stiffness(self, tilts: np.ndarray, p: np.ndarray, gravity: np.ndarray,
-                        b0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`tilt_stiffness` given the gravity and bellows torques at ``tilts``.
+    def _tilt_stiffness(self, tilts: np.ndarray, p: np.ndarray, d: np.ndarray,
+                        gravity: np.ndarray, alone: np.ndarray
+                        ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`tilt_stiffness` given ``D`` and the gravity torques at ``tilts``.
 
-        The bellows torques of each perturbed configuration serve both the total and the
-        bellows-only stiffness (each is evaluated once, not twice).
+        Bellows only: ``-d tau_b/dalpha = D dP_ff/dalpha - dg_alone/dalpha`` (the diagonal);
+        with gravity, the gradient ``dg/dalpha`` of the chain's generalised gravity is added
+        (negative for the modules above an upright joint: they take stiffness away).
         """
-        r0 = b0 - gravity
+        slope = self._feedforward_slope(tilts, p)            # (N, 3, 2) bar/rad
+        held = np.einsum("nij,njk->nik", d, slope)          # (N, 2, 2) N m/rad
         total = np.zeros(tilts.shape[0])
         bellows = np.zeros(tilts.shape[0])
         for axis in range(2):
             ti = tilts.copy()
             ti[:, axis] += _DA_RAD
-            bi = self.forces.static_torques(ti, p)
-            total += -((bi - self._gravity(ti))[:, axis] - r0[:, axis]) / _DA_RAD / 2.0
-            bellows += -(bi[:, axis] - b0[:, axis]) / _DA_RAD / 2.0
+            own = held[:, axis, axis] - (self._gravity_alone(ti) - alone)[:, axis] / _DA_RAD
+            bellows += own / 2.0
+            total += (own + (self._gravity(ti) - gravity)[:, axis] / _DA_RAD) / 2.0
         return total, bellows
 
     def damping_offsets_bar(self, rates_rad_s: np.ndarray) -> np.ndarray:
@@ -233,7 +326,7 @@ def stability_stiffness_bar(chain: ChainModel, feedforward: list[FeedForward],
     keeps at least ``min_ratio`` of the bellows' own stiffness; modules that cannot reach it
     get ``p_agr_max_bar``.
     """
-    comp = LoadCompensation(chain)
+    comp = LoadCompensation(NominalModules.of(chain, feedforward))
     n = chain.module_count
     out = np.array(requested_bar, dtype=float)
     pending = np.ones(n, dtype=bool)
@@ -264,7 +357,7 @@ def check_can_stand(chain: ChainModel, feedforward: list[FeedForward],
     n = chain.module_count
     ceiling = np.array([3.0 * p.pressure_max_bar for p in chain.profiles])
     needed = stability_stiffness_bar(chain, feedforward, np.zeros(n), ceiling)
-    comp = LoadCompensation(chain)
+    comp = LoadCompensation(NominalModules.of(chain, feedforward))
     ff = np.array([feedforward[k](np.zeros(2), needed[k]) for k in range(n)])
     total, bellows = comp.tilt_stiffness(np.zeros((n, 2)), ff)
     reachable = total >= STIFFNESS_FLOOR_RATIO * bellows

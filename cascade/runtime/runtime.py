@@ -75,6 +75,7 @@ from pneutrunk.cascade.runtime.fault_policy import (
 from pneutrunk.cascade.runtime.load_compensation import (
     CompensatedFeedForward,
     LoadCompensation,
+    NominalModules,
     check_can_stand,
     integral_gain_scale,
     stability_stiffness_bar,
@@ -353,7 +354,10 @@ class Chain:
         start_stiffness = np.maximum(self.built.stiffness_bar, self.min_stiffness_bar)
         for ctrl, s in zip(self.controllers, start_stiffness, strict=True):
             ctrl.set_stiffness(float(s))
-        self.load_compensation = (LoadCompensation(self.built.model,
+        # The controller side's own knowledge: nominal chain and calibrated models, never
+        # the plant (DESIGN 3.3a).
+        nominal = NominalModules.of(self.built.model, [c.feedforward for c in self.controllers])
+        self.load_compensation = (LoadCompensation(nominal,
                                                    damping_ratio=options.sway_damping_ratio)
                                   if options.load_compensation else None)
         rates = config.rates

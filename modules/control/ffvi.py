@@ -24,13 +24,15 @@ with ``cascade experiment``):
   feed-forward is expected to give on its own (the reference through a first-order lag),
   not against the raw reference: integrating the plant's travel after each step is what
   makes a feed-forward plus integral overshoot. The time constant is identified from
-  open-loop data: first-order fits of the twin's feed-forward-only step responses (0.5 to
-  20 deg, both axes, both directions, P_agr 9 bar) give 0.14-0.24 s, median 0.18 s. It is
-  a trade-off, not a free choice: the integrator leaves the lag of the expected response
-  uncorrected when tracking (sine lag = tau), and integrates the plant's travel where the
-  expected response runs ahead of it (overshoot after large steps). Measured on the twin
-  (``cascade experiment``): 0.15 and 0.17 s overshoot the large step enough to settle
-  later than the PID on one transition; 0.2 s lags the sine by 0.2 s.
+  open-loop data on scenarios the experiments never evaluate
+  (:mod:`pneutrunk.modules.experiments.tuning`, ``cascade experiment tune``): the median of
+  first-order fits of the feed-forward-only step responses of three tuning plants (seeds
+  1000-1002) at 5 and 11 bar, random steps; session 4: 0.195 s, fits 0.07-0.28 s, shipped
+  as 0.19 s. The session before had 0.18 s, picked between two acceptance thresholds of
+  the evaluated experiments; that is no longer how it is set. The trade-off remains: the
+  integrator leaves the lag of the expected response uncorrected when tracking (sine
+  lag about tau) and integrates the plant's travel where the expected response runs ahead
+  of it (overshoot after large steps).
 - ``gain_error``: the ``e_t`` of the schedule is the error the integrator sees
   (``"integrated"``, default: eq. 11 has one ``e`` in the gain and the integral), or the
   raw reference error (``"reference"``, the default before). With the raw error the gain
@@ -141,7 +143,7 @@ class FFvIConfig:
     ramp_shape: str = "minimum_jerk"
     zero_sum: bool = True
     limit_stiffness: bool = True
-    response_time_s: float | None = 0.18
+    response_time_s: float | None = 0.19
     gain_error: str = "integrated"
 
     def __post_init__(self) -> None:

@@ -18,8 +18,8 @@ regulators at the start of cycle ``k + 1`` and is held there (zero-order hold), 
 Each control period: read the potentiometers (noise, ADC steps), call
 ``controller.update``, write the command to the output latch, hand the twin the command that
 is due (the previous cycle's), and advance the twin ``rate`` physics steps. An optional
-disturbance (e.g. the load rig) is re-evaluated at every physics step from the true state and
-applied as external wrenches.
+disturbance (e.g. the load rig) is evaluated from the true state and applied as external
+wrenches, held for ``LoopConfig.disturbance_hold_steps`` physics steps.
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ from pneutrunk.modules.twin.module_twin import ModuleTwin
 
 #: ``reference(t_s) -> (alpha_x, alpha_y)`` [deg].
 Reference = Callable[[float], Sequence[float]]
-#: ``disturbance(t_s, tilts_rad) -> wrenches`` evaluated at the physics rate.
+#: ``disturbance(t_s, tilts_rad) -> wrenches`` evaluated every ``disturbance_hold_steps``.
 Disturbance = Callable[[float, np.ndarray], Sequence[ExternalWrench]]
 #: ``event(t_s, controller)`` called once at its time (e.g. a stiffness change).
 Event = tuple[float, Callable[[float, TiltController], None]]
@@ -49,13 +49,24 @@ class LoopConfig:
 
     Attributes:
         control_rate_hz: Controller rate [Hz]; must divide the physics rate.
+        disturbance_hold_steps: Physics steps one evaluation of a disturbance is held for
+            (1: every step; never beyond the control period). Evaluating the load rig and
+            its wrench costs about 20 physics steps; held over 10 steps (one control period
+            at the default rates, the rig's masses move at most 0.7 mm in it) the load
+            experiment runs 2-5x faster and its worst errors changed by at most 0.002 deg
+            (0.4-1.3 %; plant seed 5: 70 mm/s at 6 bar FFvI, 70 mm/s at 12 bar FF alone,
+            30 mm/s at 9 bar FFvI; session 4).
     """
 
     control_rate_hz: float = 100.0
+    disturbance_hold_steps: int = 10
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.control_rate_hz) and self.control_rate_hz > 0):
             raise InvalidInputError("control_rate_hz", "must be finite and > 0")
+        if int(self.disturbance_hold_steps) != self.disturbance_hold_steps \
+                or self.disturbance_hold_steps < 1:
+            raise InvalidInputError("disturbance_hold_steps", "must be an integer >= 1")
 
 
 @dataclass(frozen=True)
@@ -141,7 +152,8 @@ class ClosedLoop:
             reference: Tilt reference as a function of the run's time [deg].
             events: ``(time_s, action)`` pairs, each called once at the first control
                 period at or after ``time_s`` (run time).
-            disturbance: External wrenches from the true state, at the physics rate.
+            disturbance: External wrenches from the true state, evaluated every
+                ``disturbance_hold_steps`` physics steps.
             progress: Called with the fraction done, about every simulated second.
 
         Returns:
@@ -171,10 +183,11 @@ class ClosedLoop:
             if disturbance is None:
                 twin.step(sub)
             else:
-                for j in range(sub):
+                hold = self.config.disturbance_hold_steps
+                for j in range(0, sub, hold):
                     wrenches = disturbance(t + j * dt, twin.dynamics.tilts_rad[0])
                     twin.set_external_wrenches(wrenches)
-                    twin.step(1)
+                    twin.step(min(hold, sub - j))
                 torque = np.array([sum(w.torque_nm[0] for w in wrenches),
                                    sum(w.torque_nm[1] for w in wrenches)])
             if progress is not None and k % report_every == 0:

@@ -20,10 +20,15 @@ Figures per case and gain: the largest overshoot of the two axes [deg] and the l
 settling time of the two axes [s], with the band 5 % of the step but at least
 ``MIN_BAND_DEG`` (below that the band is inside the sensor noise and the bellows' creep).
 
-Comparisons resolve what the experiment can resolve: overshoot to the potentiometers' ADC
-step (``OVERSHOOT_RESOLUTION_DEG``, 0.05 deg: the lab measures the response with them),
-settling to one control period (``SETTLING_RESOLUTION_S``, 0.01 s: the response is sampled
-at the control rate). Differences below these are ties, in both directions.
+Comparisons are exact, with no tie allowance: both figures come from the true tilt (not the
+potentiometers' ADC steps), and a settling time is a sample instant of the control period,
+so two settling times one period apart are resolved (the later one truly settled later).
+The session before allowed 0.05 deg and 0.01 s as ties; the variable gain then "passed" on a
+0.49 vs 0.48 s settling tie, which the metric does resolve.
+
+Where the paper's claim is not reproduced, the report says so (:func:`claim_notes`; session 3
+measured the variable gain overshooting more than the constant 350 in all three cases, the
+opposite of Fig. 7).
 """
 
 from __future__ import annotations
@@ -36,17 +41,19 @@ from pneutrunk.modules.control.gain_schedule import ConstantGain, LinearGain
 from pneutrunk.modules.experiments.closed_loop import LoopRecord
 from pneutrunk.modules.experiments.common import Progress, Setup, scaled
 from pneutrunk.modules.experiments.metrics import step_metrics
-from pneutrunk.modules.experiments.report import pyplot, save_figure, update_summary, write_table
+from pneutrunk.modules.experiments.report import (
+    not_reproduced,
+    pyplot,
+    save_figure,
+    update_summary,
+    write_table,
+)
 from pneutrunk.modules.profile.parameters import ModuleProfile
 
 NAME = "gain"
 STIFFNESS_BAR = 9.0
 MIN_BAND_DEG = 0.2
 OVERSHOOT_LIMIT_DEG = 2.0
-#: Resolution of the overshoot comparison: the tilt sensors' ADC step [deg].
-OVERSHOOT_RESOLUTION_DEG = 0.05
-#: Resolution of the settling comparison: one control period at 100 Hz [s].
-SETTLING_RESOLUTION_S = 0.01
 RESIDUAL_BELLOWS_SCALE = 0.7
 #: name -> FFvIConfig fields beyond the defaults; the first three are checked.
 GAINS: dict[str, dict] = {
@@ -56,6 +63,14 @@ GAINS: dict[str, dict] = {
     "variable_incremental": {"gain_schedule": LinearGain(), "integral_form": "incremental"},
     "variable_raw_gain": {"gain_schedule": LinearGain(), "integral_form": "incremental",
                           "gain_error": "reference"},
+}
+#: The paper's claim behind each check (Fig. 7).
+CLAIMS = {
+    "variable_no_worse_than_better_constant":
+        "the variable gain is no worse than the better constant gain in any case, within "
+        f"{OVERSHOOT_LIMIT_DEG:g} deg overshoot",
+    "variable_strictly_better_than_each_somewhere":
+        "the variable gain beats each constant gain in some case",
 }
 CASES = {
     "large_step": ((-8.0, 10.0), (8.0, -10.0), False),
@@ -107,9 +122,9 @@ def run(out_dir: Path, quick: bool = False, setup: Setup | None = None,
              f"bellows free-length gain x {RESIDUAL_BELLOWS_SCALE:g} against the calibrated model.",
              "Paper (Fig. 7): 350 overshoots in a) and b); 75 never overshoots but is slow, best "
              "in b); neither is satisfactory in c); the variable gain is satisfactory in all.",
-             f"Checks (ties within {OVERSHOOT_RESOLUTION_DEG:g} deg overshoot, the sensors' ADC "
-             f"step, and {SETTLING_RESOLUTION_S:g} s settling, one control period): {checks}. "
-             "variable_incremental and variable_raw_gain are shown for comparison, not checked."]
+             f"Checks (exact comparisons, no tie allowance): {checks}. variable_incremental and "
+             "variable_raw_gain are shown for comparison, not checked.",
+             *claim_notes(section)]
     write_table(out_dir, NAME, "Constant vs variable integral gain",
                 ["case", "gain", "overshoot [deg]", "settling [s]", "IAE [deg s]"], rows, notes)
     _plot(out_dir / f"{NAME}.png", records)
@@ -139,16 +154,14 @@ def _plot(path: Path, records: dict[tuple[str, str], LoopRecord]) -> None:
 
 
 def _not_worse(a: dict, b: dict) -> bool:
-    """``a`` is not resolvably worse than ``b`` in overshoot nor in settling."""
-    return (a["overshoot_deg"] <= b["overshoot_deg"] + OVERSHOOT_RESOLUTION_DEG
-            and a["settling_s"] <= b["settling_s"] + SETTLING_RESOLUTION_S)
+    """``a`` is not worse than ``b`` in overshoot nor in settling."""
+    return a["overshoot_deg"] <= b["overshoot_deg"] and a["settling_s"] <= b["settling_s"]
 
 
-def _resolvably_better(a: dict, b: dict) -> bool:
-    """``a`` is not resolvably worse than ``b`` and resolvably better in one figure."""
-    return _not_worse(a, b) and (
-        a["overshoot_deg"] < b["overshoot_deg"] - OVERSHOOT_RESOLUTION_DEG
-        or a["settling_s"] < b["settling_s"] - SETTLING_RESOLUTION_S)
+def _better(a: dict, b: dict) -> bool:
+    """``a`` is not worse than ``b`` and better in one figure."""
+    return _not_worse(a, b) and (a["overshoot_deg"] < b["overshoot_deg"]
+                                 or a["settling_s"] < b["settling_s"])
 
 
 def better_constant(by_gain: dict[str, dict]) -> str:
@@ -163,16 +176,36 @@ def evaluate_checks(section: dict) -> dict[str, bool]:
     """The issue's acceptance checks on a ``gain`` summary section.
 
     No worse: in each case the variable gain stays within the overshoot limit and is not
-    resolvably worse than the better constant gain in overshoot or settling (resolutions
-    in the module docstring). Strictly better than each constant gain: for each, some case
-    where the variable gain is not resolvably worse in either figure and resolvably
-    better in one.
+    worse than the better constant gain in overshoot or settling. Strictly better than each
+    constant gain: for each, some case where the variable gain is not worse in either
+    figure and better in one. All comparisons exact (module docstring).
     """
     no_worse = all(
         by_gain["variable"]["overshoot_deg"] <= OVERSHOOT_LIMIT_DEG
         and _not_worse(by_gain["variable"], by_gain[better_constant(by_gain)])
         for by_gain in section.values())
-    strictly = {g: any(_resolvably_better(b["variable"], b[g]) for b in section.values())
+    strictly = {g: any(_better(b["variable"], b[g]) for b in section.values())
                 for g in ("ki350", "ki75")}
     return {"variable_no_worse_than_better_constant": bool(no_worse),
             "variable_strictly_better_than_each_somewhere": all(strictly.values())}
+
+
+def claim_notes(section: dict) -> list[str]:
+    """Plain sentences where the twin does not reproduce the paper's Fig. 7 claims.
+
+    The paper: 350 overshoots in a) and b); the variable gain is satisfactory in all three
+    cases (less overshoot than 350, faster than 75); then every failed check's claim.
+    """
+    notes = []
+    more = [case for case, g in section.items()
+            if g["variable"]["overshoot_deg"] > g["ki350"]["overshoot_deg"]]
+    if more:
+        notes.append("NOT REPRODUCED: the variable gain overshoots more than K=350 in "
+                     f"{', '.join(more)} ({len(more)} of {len(section)} cases); the paper has it "
+                     "overshoot less.")
+    slower = [case for case, g in section.items()
+              if g["variable"]["settling_s"] > g["ki75"]["settling_s"]]
+    if slower:
+        notes.append(f"NOT REPRODUCED: the variable gain settles later than K=75 in "
+                     f"{', '.join(slower)}; the paper has it faster than both constants.")
+    return notes + not_reproduced(evaluate_checks(section), CLAIMS)

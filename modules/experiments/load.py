@@ -16,7 +16,13 @@ import numpy as np
 from pneutrunk.modules.experiments.closed_loop import LoopRecord
 from pneutrunk.modules.experiments.common import Progress, Setup, scaled
 from pneutrunk.modules.experiments.load_rig import LoadRig
-from pneutrunk.modules.experiments.report import pyplot, save_figure, update_summary, write_table
+from pneutrunk.modules.experiments.report import (
+    not_reproduced,
+    pyplot,
+    save_figure,
+    update_summary,
+    write_table,
+)
 
 NAME = "load"
 SPEEDS_MM_S = (10.0, 30.0, 50.0, 70.0)
@@ -31,6 +37,9 @@ PAPER = {
     (70.0, 15.0): (1.14, 3.44),
 }
 PAPER_MEAN = (0.86, 3.85)
+#: The paper's claim behind each check (Table 8).
+CLAIMS = {"mean_i_on_le_0.3_i_off": "the I part cuts the mean worst error under the moving "
+                                    "load to at most 0.3 of the feed-forward alone's"}
 
 
 def run_case(setup: Setup, controller: str, speed_mm_s: float, stiffness_bar: float,
@@ -83,7 +92,9 @@ def run(out_dir: Path, quick: bool = False, setup: Setup | None = None,
              f"{rig.load_height_m:g} m (assumed); maximum of the true total error over one "
              f"full motion{truncated}.",
              f"mean I on / mean I off = {mean_on / mean_off:.2f} (paper "
-             f"{PAPER_MEAN[0] / PAPER_MEAN[1]:.2f})."]
+             f"{PAPER_MEAN[0] / PAPER_MEAN[1]:.2f}).",
+             *not_reproduced(evaluate_checks({"mean_i_on_deg": mean_on,
+                                              "mean_i_off_deg": mean_off}), CLAIMS)]
     write_table(out_dir, NAME, "Maximum total error under the moving load [deg]",
                 ["speed [mm/s]", "P_agr [bar]", "I on", "paper", "I off", "paper"], rows, notes)
     _plot(out_dir / f"{NAME}.png", records)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import fcntl
 import json
 import math
 from collections.abc import Sequence
@@ -45,15 +46,22 @@ def write_table(out_dir: Path, name: str, title: str, headers: Sequence[str],
     return md, path_csv
 
 
-def _jsonable(obj: Any) -> Any:
+def not_reproduced(checks: dict[str, bool], claims: dict[str, str]) -> list[str]:
+    """One plain line per check not met, naming the paper's claim it stands for."""
+    return [f"NOT REPRODUCED: {claims.get(name, name)} (check {name} failed)."
+            for name, ok in checks.items() if not ok]
+
+
+def jsonable(obj: Any) -> Any:
+    """``obj`` with non-finite floats as ``None`` and numpy scalars as Python numbers."""
     if isinstance(obj, float):
         return obj if math.isfinite(obj) else None
     if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
+        return {str(k): jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
+        return [jsonable(v) for v in obj]
     if hasattr(obj, "item"):  # numpy scalars
-        return _jsonable(obj.item())
+        return jsonable(obj.item())
     return obj
 
 
@@ -64,14 +72,17 @@ def update_summary(out_dir: Path, key: str, section: dict[str, Any]) -> Path:
     """
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / "summary.json"
-    summary: dict[str, Any] = {}
-    if path.exists():
-        try:
-            summary = json.loads(path.read_text())
-        except json.JSONDecodeError:
-            summary = {}  # a broken summary from an interrupted run is rebuilt
-    summary[key] = _jsonable(section)
-    path.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
+    # Experiments of one plant may run in parallel processes (--jobs): one writer at a time.
+    with (out_dir / "summary.json.lock").open("w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        summary: dict[str, Any] = {}
+        if path.exists():
+            try:
+                summary = json.loads(path.read_text())
+            except json.JSONDecodeError:
+                summary = {}  # a broken summary from an interrupted run is rebuilt
+        summary[key] = jsonable(section)
+        path.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
     return path
 
 

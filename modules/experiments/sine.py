@@ -16,7 +16,13 @@ from pathlib import Path
 from pneutrunk.modules.experiments.closed_loop import LoopRecord
 from pneutrunk.modules.experiments.common import LABELS, Progress, Setup, scaled
 from pneutrunk.modules.experiments.metrics import tracking_metrics
-from pneutrunk.modules.experiments.report import pyplot, save_figure, update_summary, write_table
+from pneutrunk.modules.experiments.report import (
+    not_reproduced,
+    pyplot,
+    save_figure,
+    update_summary,
+    write_table,
+)
 
 NAME = "sine"
 AMPLITUDE_DEG = 10.0
@@ -25,6 +31,13 @@ PHASES_RAD = (0.0, math.pi / 2)
 STIFFNESS_BAR = 9.0
 CONTROLLERS = ("ffvi", "pid")
 PAPER_LAG_S = {"ffvi": None, "pid": 0.7}
+
+
+#: The paper's claim behind each check (Table 6, Fig. 9).
+CLAIMS = {
+    "ffvi_rms_le_half_pid": "FFvI tracks the sine with at most half PID's RMS error",
+    "ffvi_lag_le_0.2s": "FFvI follows the sine without PID's lag (at most 0.2 s)",
+}
 
 
 def reference(t: float) -> tuple[float, float]:
@@ -64,7 +77,8 @@ def run(out_dir: Path, quick: bool = False, setup: Setup | None = None,
     notes = [f"Twin, P_agr {STIFFNESS_BAR:g} bar, {periods:g} periods scored after the "
              "first half period, true tilt. Paper (Table 6, Fig. 9): PID lags about 0.7 s; "
              "FFvI overshoots at the extremes, under 2 deg; no RMS figures are printed.",
-             f"FFvI RMS / PID RMS = {ratio:.2f}."]
+             f"FFvI RMS / PID RMS = {ratio:.2f}.",
+             *not_reproduced(evaluate_checks(results), CLAIMS)]
     write_table(out_dir, NAME, "Sine tracking (10 deg, period 2 pi s, phases 0 / pi/2)",
                 ["controller", "RMS e_t [deg]", "RMS x [deg]", "RMS y [deg]",
                  "max e_t [deg]", "lag [s]", "paper lag [s]", "peak overshoot x [deg]",

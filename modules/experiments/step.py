@@ -14,7 +14,13 @@ from pathlib import Path
 from pneutrunk.modules.experiments.closed_loop import LoopRecord
 from pneutrunk.modules.experiments.common import LABELS, Progress, Setup, scaled
 from pneutrunk.modules.experiments.metrics import step_metrics
-from pneutrunk.modules.experiments.report import pyplot, save_figure, update_summary, write_table
+from pneutrunk.modules.experiments.report import (
+    not_reproduced,
+    pyplot,
+    save_figure,
+    update_summary,
+    write_table,
+)
 
 NAME = "step"
 A = (-8.0, 10.0)
@@ -27,6 +33,14 @@ PAPER = {
     ("y", 10.0, -10.0): {"ffvi": (2.74, 3.43, 0.65, 3.0), "pid": (4.13, 4.5, 7.45, 3.0)},
     ("x", 8.0, -8.0): {"ffvi": (0.5, 4.46, 0.57, 8.0), "pid": (1.23, None, 3.4, 21.3)},
     ("y", -10.0, 10.0): {"ffvi": (0.53, 2.73, 0.64, 5.0), "pid": (3.0, 8.04, 7.5, 9.6)},
+}
+
+
+#: The paper's claim behind each check (Table 5, section 5).
+CLAIMS = {
+    "ffvi_settles_faster": "FFvI settles faster than PID on every transition (Table 5)",
+    "overshoot_le_2deg": "neither controller overshoots by more than 2 deg",
+    "ffvi_iae_40pct_lower": "FFvI's error integral is at least 40 % below PID's",
 }
 
 
@@ -77,7 +91,8 @@ def run(out_dir: Path, quick: bool = False, setup: Setup | None = None,
              "of the step; 'paper' = Table 5 (PID x 8->-8 settling printed as '5<').",
              f"Sum of IAE over the four transitions: FFvI {iae['ffvi']:.2f}, "
              f"PID {iae['pid']:.2f} deg s (FFvI {100 * (1 - iae['ffvi'] / iae['pid']):.0f} % "
-             "lower)."]
+             "lower).", *not_reproduced(evaluate_checks({n: results[n] for n in CONTROLLERS}),
+                                        CLAIMS)]
     write_table(out_dir, NAME, "Step sequence (-8, 10) <-> (8, -10) deg: FFvI vs PID",
                 ["transition", "controller", "rise [s]", "paper", "settling 5% [s]", "paper",
                  "first max [s]", "paper", "overshoot [%]", "paper", "overshoot [deg]",

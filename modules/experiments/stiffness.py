@@ -22,7 +22,13 @@ from scipy.optimize import least_squares
 
 from pneutrunk.modules.experiments.closed_loop import LoopRecord
 from pneutrunk.modules.experiments.common import Progress, Setup, scaled
-from pneutrunk.modules.experiments.report import pyplot, save_figure, update_summary, write_table
+from pneutrunk.modules.experiments.report import (
+    not_reproduced,
+    pyplot,
+    save_figure,
+    update_summary,
+    write_table,
+)
 from pneutrunk.modules.twin.module_twin import ModuleTwin
 
 NAME = "stiffness"
@@ -30,6 +36,13 @@ TILT_DEG = (10.0, 5.0)
 LEVELS_BAR = (3.0, 6.0, 9.0, 12.0, 15.0)
 RAMP_S = 3.0
 PAPER_MAX_ERR_DEG = {(12.0, 15.0): (1.3, 1.65)}
+#: The paper's claim behind each check (Fig. 10, section 5).
+CLAIMS = {
+    "paper_ramp_halves_step": "ramping the stiffness at least halves the sharp steps' worst "
+                              "tilt error (paper schedule)",
+    "twin_feasible_ramp_halves_step": "ramping the stiffness at least halves the sharp steps' "
+                                      "worst tilt error (levels the twin can hold)",
+}
 
 
 def reachable(twin: ModuleTwin, tilt_deg: tuple[float, float], stiffness_bar: float,
@@ -121,24 +134,31 @@ def run(out_dir: Path, quick: bool = False, setup: Setup | None = None,
                              c["used_bar"], c["pressure_sum_bar"],
                              "yes" if c["reachable_on_twin"] else "no", c["max_err_deg"],
                              c["max_err_x_deg"], paper[0], c["max_err_y_deg"], paper[1]])
-    band_text = "none" if band is None else f"{band[0]:g}..{band[1]:g} bar"
-    notes = [f"FFvI holding {TILT_DEG} deg on the twin, hold {hold_s:g} s per level, ramp = "
-             f"minimum jerk over {ramp_s:g} s; errors on the true tilt.",
-             f"Aggregate pressures at which the twin can hold {TILT_DEG} deg (statics, "
-             f"0-5 bar per bellows): {band_text}. 'used' is the level the controller's "
-             "stiffness governor applied (nearest level the feed-forward model can hold).",
-             "Paper (Fig. 10): sharp steps, worst 1.3 deg (x) / 1.65 deg (y) at 12 -> 15 bar."]
-    write_table(out_dir, NAME, f"Stiffness change at {TILT_DEG} deg: sharp steps vs ramps",
-                ["schedule", "mode", "change [bar]", "used [bar]", "sum of pressures [bar]",
-                 "target reachable", "max e_t [deg]", "max e_x [deg]", "paper", "max e_y [deg]",
-                 "paper"], rows, notes)
-    _plot(out_dir / f"{NAME}.png", records)
     section: dict = {"tilt_deg": list(TILT_DEG), "levels_bar": list(LEVELS_BAR),
                      "ramp_s": ramp_s, "reachable_band_bar": list(band) if band else None,
                      "step": results["paper"]["step"], "ramp": results["paper"]["ramp"]}
     if "twin_feasible" in results:
         section["twin_feasible"] = {"levels_bar": list(schedules["twin_feasible"]),
                                     **results["twin_feasible"]}
+    band_text = "none" if band is None else f"{band[0]:g}..{band[1]:g} bar"
+    notes = [f"FFvI holding {TILT_DEG} deg on the twin, hold {hold_s:g} s per level, ramp = "
+             f"minimum jerk over {ramp_s:g} s; errors on the true tilt.",
+             f"Aggregate pressures at which the twin can hold {TILT_DEG} deg (statics, "
+             f"0-5 bar per bellows): {band_text}. 'used' is the level the controller's "
+             "stiffness governor applied (nearest level the feed-forward model can hold).",
+             "Paper (Fig. 10): sharp steps, worst 1.3 deg (x) / 1.65 deg (y) at 12 -> 15 bar.",
+             *not_reproduced(evaluate_checks(section), CLAIMS)]
+    unreachable = [f"{c['from_bar']:g} -> {c['to_bar']:g}" for c in results["paper"]["step"]
+                   if not c["reachable_on_twin"]]
+    if unreachable:
+        notes.append(f"NOT REPRODUCED: the paper's change(s) {', '.join(unreachable)} bar: the "
+                     f"twin cannot hold {TILT_DEG} deg at the target level, so that error is "
+                     "not comparable with Fig. 10.")
+    write_table(out_dir, NAME, f"Stiffness change at {TILT_DEG} deg: sharp steps vs ramps",
+                ["schedule", "mode", "change [bar]", "used [bar]", "sum of pressures [bar]",
+                 "target reachable", "max e_t [deg]", "max e_x [deg]", "paper", "max e_y [deg]",
+                 "paper"], rows, notes)
+    _plot(out_dir / f"{NAME}.png", records)
     update_summary(out_dir, NAME, section)
     return section
 

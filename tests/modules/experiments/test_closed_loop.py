@@ -84,6 +84,28 @@ def test_disturbance_is_applied_and_recorded(model):
     assert np.allclose(b.disturbance_torque_nm[5:], [0.0, 4.0])
 
 
+@pytest.mark.parametrize("hold, calls", [(1, 200), (5, 40), (10, 20), (25, 20)])
+def test_a_disturbance_is_evaluated_every_hold_steps_within_the_period(model, hold, calls):
+    times = []
+
+    def push(t, tilts_rad):
+        times.append(t)
+        return [ExternalWrench("m1_top", (0.0, 0.0, 0.0), (0.0, 4.0 * t, 0.0))]
+
+    loop = ClosedLoop(ModuleTwin(PNEUTRUNK, seed=1),
+                      FFvIController.feedforward_only(model, PNEUTRUNK, 9.0),
+                      LoopConfig(disturbance_hold_steps=hold))
+    loop.run(0.2, lambda t: (0.0, 0.0), disturbance=push)
+    assert len(times) == calls           # never held across a control period (10 steps)
+    assert times[:3] == pytest.approx([0.0, min(hold, 10) * 1e-3, 2 * min(hold, 10) * 1e-3])
+
+
+@pytest.mark.parametrize("hold", [0, 2.5])
+def test_invalid_hold_rejected(hold):
+    with pytest.raises(InvalidInputError, match="disturbance_hold_steps"):
+        LoopConfig(disturbance_hold_steps=hold)
+
+
 def test_progress_reaches_one(loop):
     seen = []
     loop.run(2.5, lambda t: (0.0, 0.0), progress=seen.append)

@@ -206,6 +206,51 @@ def test_cli_plants_report_each_check_and_the_spread_of_every_figure(two_plants)
     assert code == (1 if any(v < 2 for v in met.values()) else 0)
 
 
+def test_cli_plants_report_median_and_worst_ffvi_against_pid(two_plants):
+    _, out = two_plants
+    info = json.loads((out / "plants.json").read_text())
+    rows = {(r["figure"], r["controller"]): r for r in info["robustness"]}
+    for controller in ("FFvI", "PID"):
+        iae = rows["sum of IAE [deg s]", controller]
+        assert iae["plants"] == 2 and iae["median"] <= iae["worst"]
+        per_plant = [sum(t["iae"] for t in json.loads(
+            (out / f"plant_{k}" / "summary.json").read_text())["step"][controller.lower()])
+            for k in (0, 1)]
+        assert iae["worst"] == pytest.approx(max(per_plant))
+    table = (out / "plants.md").read_text()
+    assert "| step | sum of IAE [deg s] | FFvI |" in table and "never the plant's" in table
+    for key, count in info["checks_met_on_plants"].items():
+        assert f"| {key} | {count}/2 |" in table
+
+
+def test_cli_default_runs_a_drawn_plant_and_says_what_it_does_not_reproduce(tmp_path):
+    assert main(["experiment", "sine", "--quick", "--out", str(tmp_path / "a")]) == 0
+    run = json.loads((tmp_path / "a" / "run.json").read_text())
+    assert run["plant_seed"] == 0
+    failed = [c for c, ok in run["checks"]["sine"].items() if not ok]
+    assert len(run["not_reproduced"]) == len(failed)
+    text = (tmp_path / "a" / "sine.md").read_text()
+    assert all(f"check {c} failed" in text for c in failed)
+    assert main(["experiment", "sine", "--quick", "--out", str(tmp_path / "b"),
+                 "--nominal-plant"]) == 0
+    assert json.loads((tmp_path / "b" / "run.json").read_text())["plant_seed"] is None
+
+
+def test_cli_jobs_run_the_same_plants_in_worker_processes(tmp_path):
+    args = ["experiment", "step", "--quick", "--plants", "2", "--json"]
+    main([*args, "--out", str(tmp_path / "one")])
+    main([*args, "--out", str(tmp_path / "two"), "--jobs", "2"])
+    one, two = (json.loads((tmp_path / d / "plants.json").read_text())
+                for d in ("one", "two"))
+    assert one["robustness"] == two["robustness"]   # the same seeds, the same figures
+
+
+@pytest.mark.parametrize("option", ["--plants", "--jobs"])
+def test_cli_rejects_fewer_than_one(tmp_path, capsys, option):
+    assert main(["experiment", "step", "--quick", "--out", str(tmp_path), option, "0"]) == 2
+    assert option in capsys.readouterr().err
+
+
 def test_cli_strict_fails_on_a_check_that_is_not_met(tmp_path, monkeypatch):
     from pneutrunk.modules.experiments import step
 
@@ -213,4 +258,7 @@ def test_cli_strict_fails_on_a_check_that_is_not_met(tmp_path, monkeypatch):
     args = ["experiment", "step", "--quick", "--out", str(tmp_path), "--plant-seed", "3"]
     assert main(args) == 0            # the report alone never fails
     assert main([*args, "--strict"]) == 1
-    assert json.loads((tmp_path / "run.json").read_text())["plant_seed"] == 3
+    run = json.loads((tmp_path / "run.json").read_text())
+    assert run["plant_seed"] == 3
+    assert run["not_reproduced"] == ["step: NOT REPRODUCED: always_fails (check always_fails "
+                                     "failed)."]
