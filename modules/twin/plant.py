@@ -43,6 +43,10 @@ class PlantSpread:
         plate_mass_kg: Top-plate mass.
         fill_time_constant_s: Regulator fill time constant.
         exhaust_time_constant_s: Regulator exhaust time constant.
+        dead_time_s: Regulator dead time (fitted to Table 5, not yet spread-identified).
+        bending_creep_stiffness_nm_per_rad: Stiffness of the bent bellows' creep arm.
+        bending_creep_time_s: Relaxation time of that arm.
+        joint_friction_nm: Coulomb friction of the universal joint.
     """
 
     free_length_scale: float = 0.10
@@ -56,6 +60,10 @@ class PlantSpread:
     plate_mass_kg: float = 0.10
     fill_time_constant_s: float = 0.25
     exhaust_time_constant_s: float = 0.25
+    dead_time_s: float = 0.25
+    bending_creep_stiffness_nm_per_rad: float = 0.25
+    bending_creep_time_s: float = 0.25
+    joint_friction_nm: float = 0.25
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -71,20 +79,27 @@ PLANT_SPREAD = PlantSpread()
 _BELLOWS_FIELDS = ("effective_area_m2", "tube_volume_m3", "damping_n_s_per_m", "friction_force_n")
 _MODULE_FIELDS = ("bending_stiffness_nm_per_rad", "joint_damping_nm_s_per_rad", "plate_mass_kg")
 _REGULATOR_FIELDS = ("fill_time_constant_s", "exhaust_time_constant_s")
+#: The dynamics fitted to Table 5 (issue 12) are drawn from a stream of their own, so every
+#: plant a seed drew before they existed keeps its other parameters.
+_DYNAMIC_REGULATOR_FIELDS = ("dead_time_s",)
+_DYNAMIC_MODULE_FIELDS = ("bending_creep_stiffness_nm_per_rad", "bending_creep_time_s",
+                          "joint_friction_nm")
 
 
 def plant_profile(profile: ModuleProfile, rng: np.random.Generator,
-                  spread: PlantSpread = PLANT_SPREAD) -> ModuleProfile:
+                  spread: PlantSpread = PLANT_SPREAD,
+                  dynamics_rng: np.random.Generator | None = None) -> ModuleProfile:
     """One plant drawn around ``profile`` (its name gets a ``~plant`` suffix).
 
     Args:
         profile: The nominal profile (what the controller side declares).
         rng: Generator the draws come from (in the order of the fields).
         spread: Half-widths of the draws.
+        dynamics_rng: Generator of the Table 5 dynamics' draws (``None``: kept nominal).
     """
-    def factor(name: str) -> float:
+    def factor(name: str, source: np.random.Generator = rng) -> float:
         width = getattr(spread, name)
-        return float(1.0 + rng.uniform(-width, width))
+        return float(1.0 + source.uniform(-width, width))
 
     b = profile.bellows
     coeffs = list(b.free_length_coeffs_01mm)
@@ -93,12 +108,17 @@ def plant_profile(profile: ModuleProfile, rng: np.random.Generator,
         b, free_length_coeffs_01mm=tuple(coeffs),
         free_length_scale=b.free_length_scale * factor("free_length_scale"),
         **{name: getattr(b, name) * factor(name) for name in _BELLOWS_FIELDS})
-    regulator = dataclasses.replace(
-        profile.regulator,
-        **{name: getattr(profile.regulator, name) * factor(name) for name in _REGULATOR_FIELDS})
+    regulator = {name: getattr(profile.regulator, name) * factor(name)
+                 for name in _REGULATOR_FIELDS}
+    module = {name: getattr(profile, name) * factor(name) for name in _MODULE_FIELDS}
+    if dynamics_rng is not None:
+        regulator.update({name: getattr(profile.regulator, name) * factor(name, dynamics_rng)
+                          for name in _DYNAMIC_REGULATOR_FIELDS})
+        module.update({name: getattr(profile, name) * factor(name, dynamics_rng)
+                       for name in _DYNAMIC_MODULE_FIELDS})
     return dataclasses.replace(
-        profile, name=f"{profile.name}~plant", bellows=bellows, regulator=regulator,
-        **{name: getattr(profile, name) * factor(name) for name in _MODULE_FIELDS})
+        profile, name=f"{profile.name}~plant", bellows=bellows,
+        regulator=dataclasses.replace(profile.regulator, **regulator), **module)
 
 
 def plant_profiles(profiles: Sequence[ModuleProfile], seed: int,
@@ -111,4 +131,5 @@ def plant_profiles(profiles: Sequence[ModuleProfile], seed: int,
     if int(seed) < 0:
         raise InvalidInputError("plant_seed", f"must be an integer >= 0, got {seed}")
     rng = np.random.default_rng([int(seed), 0x9E3779B9])
-    return tuple(plant_profile(p, rng, spread) for p in profiles)
+    dynamics_rng = np.random.default_rng([int(seed), 0x9E3779B9, 1])
+    return tuple(plant_profile(p, rng, spread, dynamics_rng) for p in profiles)

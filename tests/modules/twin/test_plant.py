@@ -66,3 +66,23 @@ def test_bad_seed_and_spread_are_refused():
         plant_profiles([PNEUTRUNK], -1)
     with pytest.raises(InvalidInputError, match="spread.tube_volume_m3"):
         PlantSpread(tube_volume_m3=1.5)
+
+
+_DYNAMICS = {"regulator.dead_time_s": 0.03, "bending_creep_stiffness_nm_per_rad": 300.0,
+             "bending_creep_time_s": 3.0, "joint_friction_nm": 0.5}
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_fitted_dynamics_move_within_their_spread_and_leave_the_other_draws(seed):
+    from pneutrunk.modules.experiments.table5 import dynamic_values, with_dynamics
+
+    fitted = with_dynamics(PNEUTRUNK, _DYNAMICS)
+    plant = plant_profiles([fitted], seed)[0]
+    drawn = dynamic_values(plant)
+    for path, nominal in _DYNAMICS.items():
+        width = getattr(PLANT_SPREAD, path.rpartition(".")[2])
+        assert 1 - width <= drawn[path] / nominal <= 1 + width and drawn[path] != nominal
+    # The other parameters are the draws the same seed gives a module without them.
+    plain = plant_profiles([PNEUTRUNK], seed)[0]
+    nominal = dynamic_values(PNEUTRUNK)
+    assert with_dynamics(plant, nominal) == with_dynamics(plain, nominal)
