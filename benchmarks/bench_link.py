@@ -7,10 +7,16 @@ to a simulated PLC child) the loop runs at 100 Hz on the wall clock for ``--dura
 every cycle reads all seven modules and writes all seven (a constant 3 bar per bellows, so
 the twin stands still), then sleeps to the next period.
 
+``opcua`` uses the node map's default layout (``arrays``: three array nodes read, one written
+per cycle); ``opcua-elements`` the same server with one node per value (35 read, 21 written).
+
 Reported per adapter: the round trip (the cycle's reads and writes) median / p99 / max [ms],
-missed deadlines (cycles whose reads and writes ended after the cycle's period), and the
-cycle jitter (start time minus its schedule: median / p99 / max [ms]). For ``sim`` the
-twin's physics of the cycle runs in the loop too but is not part of the round trip.
+missed deadlines (cycles whose reads and writes ended after the cycle's period), the cycle
+jitter (start time minus its schedule: median / p99 / max [ms]), and the CPU time per cycle
+[ms] of this process (all its threads) and of the simulated PLC (Linux ``/proc``; its
+twin's physics included), which, unlike the times, does not depend much on what else the
+machine runs. For ``sim`` the twin's physics of the cycle runs in the loop too but is not
+part of the round trip.
 
 Run: ``python benchmarks/bench_link.py [--duration-s 60] [--adapters sim opcua udp] [--json]``.
 """
@@ -37,6 +43,27 @@ def _stats_ms(samples_s: np.ndarray) -> dict:
             "p99_ms": round(float(np.percentile(t, 99)), 3), "max_ms": round(float(t.max()), 3)}
 
 
+def _child_cpu_s() -> float | None:
+    """CPU time [s] used so far by this process's live children (the simulated PLC).
+
+    From ``/proc`` (Linux); ``None`` elsewhere.
+    """
+    if not os.path.isdir("/proc"):
+        return None
+    me, ticks = os.getpid(), 0
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat") as stat:
+                fields = stat.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == me:   # ppid; utime and stime follow at 11 and 12
+            ticks += int(fields[11]) + int(fields[12])
+    return ticks / os.sysconf("SC_CLK_TCK")
+
+
 def _run_loop(adapters, duration_s: float, after_cycle=None) -> dict:
     """The 100 Hz loop over ``adapters``; returns its statistics."""
     setpoint = np.full(3, 3.0)
@@ -49,6 +76,7 @@ def _run_loop(adapters, duration_s: float, after_cycle=None) -> dict:
     missed = errors = 0
     kinds: dict[str, int] = {}
     start = time.perf_counter() + PERIOD_S
+    cpu_start_s, child_start_s = time.process_time(), _child_cpu_s()
     try:
         for k in range(cycles):
             due = start + k * PERIOD_S
@@ -56,29 +84,37 @@ def _run_loop(adapters, duration_s: float, after_cycle=None) -> dict:
             if delay > 0:
                 time.sleep(delay)
             t0 = time.perf_counter()
-            try:
-                for a in adapters:
-                    a.read()
-                for a in adapters:
-                    a.write(setpoint)
-            except Exception as exc:   # noqa: BLE001 - counted: the benchmark never stops
-                errors += 1
-                kind = str(exc).split(": ", 1)[-1][:60]
-                kinds[kind] = kinds.get(kind, 0) + 1
+            failed: list[Exception] = []
+            # As the safety layer does: a read without answer does not stop the writes.
+            for call in [a.read for a in adapters] + [lambda a=a: a.write(setpoint)
+                                                      for a in adapters]:
+                try:
+                    call()
+                except Exception as exc:   # noqa: BLE001 - counted: the benchmark never stops
+                    failed.append(exc)
             t1 = time.perf_counter()
+            if failed:
+                errors += 1
+                kind = str(failed[0]).split(": ", 1)[-1][:90]
+                kinds[kind] = kinds.get(kind, 0) + 1
             round_trip[k] = t1 - t0
             jitter[k] = t0 - due
             missed += int(t1 > due + PERIOD_S)
             if after_cycle is not None:
                 after_cycle()
+        cpu_s, child_end_s = time.process_time() - cpu_start_s, _child_cpu_s()
     finally:
         for a in adapters:
             a.deactivate()
             close = getattr(a, "close", None)
             if close is not None:
                 close()
+    child_ms = (None if child_start_s is None or child_end_s is None or child_end_s == 0.0
+                else round((child_end_s - child_start_s) / cycles * 1e3, 3))
     return {"cycles": cycles, "round_trip": _stats_ms(round_trip),
             "missed_deadlines": missed, "errors": errors, "jitter": _stats_ms(jitter),
+            "cpu_ms_per_cycle": {"loop_process": round(cpu_s / cycles * 1e3, 3),
+                                 "plc_child": child_ms},
             "error_kinds": dict(sorted(kinds.items(), key=lambda kv: -kv[1])[:3])}
 
 
@@ -95,7 +131,13 @@ def bench(adapter: str, duration_s: float, config_path: Path) -> dict:
     if adapter == "sim":
         sim = SimulatedChain(built.model, control_period_s=PERIOD_S)
         return _run_loop(sim.adapters(), duration_s, lambda: sim.advance(PERIOD_S))
-    with simulated_plc(str(config_path), config, adapter) as on_plc:
+    protocol, _, layout = adapter.partition("-")
+    with simulated_plc(str(config_path), config, protocol) as on_plc:
+        if layout:
+            on_plc = on_plc.model_copy(update={"modules": tuple(
+                m.model_copy(update={"adapter": m.adapter.model_copy(update={
+                    "nodes": m.adapter.nodes.model_copy(update={"layout": layout})})})
+                for m in on_plc.modules)})
         hardware = build_hardware_adapters(on_plc, built.profiles)
         return _run_loop(list(hardware.adapters), duration_s)
 
@@ -105,7 +147,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration-s", type=float, default=60.0)
     parser.add_argument("--adapters", nargs="+", default=["sim", "opcua", "udp"],
-                        choices=("sim", "opcua", "udp"))
+                        choices=("sim", "opcua", "opcua-elements", "udp"))
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     results = {}
@@ -123,13 +165,16 @@ def main() -> None:
         return
     print(f"{MODULES} modules at {1 / PERIOD_S:.0f} Hz for {args.duration_s:.0f} s "
           f"(load average {out['load_average_1min']} on {out['cpus']} CPUs)")
-    print(f"{'adapter':8} {'rt median':>10} {'rt p99':>8} {'rt max':>8} {'missed':>7} "
-          f"{'errors':>7} {'jit p99':>8} {'jit max':>8}  [ms]")
+    print(f"{'adapter':14} {'rt median':>10} {'rt p99':>8} {'rt max':>8} {'missed':>7} "
+          f"{'errors':>7} {'jit med':>8} {'jit p99':>8} {'jit max':>8} {'cpu loop':>9} "
+          f"{'cpu plc':>8}  [ms]")
     for name, r in results.items():
-        rt, jit = r["round_trip"], r["jitter"]
-        print(f"{name:8} {rt['median_ms']:10.3f} {rt['p99_ms']:8.3f} {rt['max_ms']:8.3f} "
-              f"{r['missed_deadlines']:7d} {r['errors']:7d} {jit['p99_ms']:8.3f} "
-              f"{jit['max_ms']:8.3f}")
+        rt, jit, cpu = r["round_trip"], r["jitter"], r["cpu_ms_per_cycle"]
+        plc = "-" if cpu["plc_child"] is None else f"{cpu['plc_child']:.3f}"
+        print(f"{name:14} {rt['median_ms']:10.3f} {rt['p99_ms']:8.3f} {rt['max_ms']:8.3f} "
+              f"{r['missed_deadlines']:7d} {r['errors']:7d} {jit['median_ms']:8.3f} "
+              f"{jit['p99_ms']:8.3f} {jit['max_ms']:8.3f} {cpu['loop_process']:9.3f} "
+              f"{plc:>8}")
     for name, r in results.items():
         for kind, count in r["error_kinds"].items():
             print(f"{name}: {count} x {kind}")

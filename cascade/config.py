@@ -123,6 +123,10 @@ class OpcUaNodesConfig(BaseModel):
         tilt_y_deg: ``alpha_y`` of a module [deg].
         status: PLC status word (subscribed; ``null``: none).
         alarm: PLC alarm text (subscribed; ``null``: none).
+        layout: ``arrays``: exchange the PLC arrays the four cyclic templates are elements of
+            (``::AsGlobalPV:pressure_bar[{channel}]`` is element ``channel`` of
+            ``::AsGlobalPV:pressure_bar``; 3 nodes read, 1 written per cycle); ``elements``:
+            one node per value.
     """
 
     model_config = _STRICT
@@ -133,6 +137,7 @@ class OpcUaNodesConfig(BaseModel):
     tilt_y_deg: str = OpcUaNodeMap.tilt_y_deg
     status: str | None = OpcUaNodeMap.status
     alarm: str | None = OpcUaNodeMap.alarm
+    layout: Literal["arrays", "elements"] = OpcUaNodeMap.layout
 
     @field_validator("*")
     @classmethod
@@ -144,6 +149,11 @@ class OpcUaNodesConfig(BaseModel):
                 raise ValueError(f"node id template '{value}' may use only {{module}}, "
                                  f"{{bellows}} and {{channel}} ({exc})") from None
         return value
+
+    @model_validator(mode="after")
+    def _layout_fits(self) -> OpcUaNodesConfig:
+        OpcUaNodeMap(**self.model_dump())   # its ValueError names the template that does not
+        return self
 
 
 class OpcUaAdapterConfig(BaseModel):

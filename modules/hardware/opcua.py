@@ -2,17 +2,22 @@
 
 One :class:`OpcUaLink` per PLC serves every module on it (:mod:`~pneutrunk.modules.hardware.link`):
 per control cycle one batched Read of every module's tilts and pressure readbacks and one
-batched Write of every module's setpoints (the Read/Write services with many nodes each);
-a subscription only for the PLC's status and alarm variables, whose publish interval would
-be too slow and too late for the cyclic data.
+batched Write of every module's setpoints; a subscription only for the PLC's status and alarm
+variables, whose publish interval would be too slow and too late for the cyclic data.
 
-Node ids are B&R-style strings (``::AsGlobalPV:pressure_cmd_bar[0]``), written as templates in
-the YAML (:class:`OpcUaNodeMap`); their namespace index is looked up from the namespace URI
-(B&R: ``http://br-automation.com/OpcUa/PLC/PV/``) at every connect, since it differs between
-PLC firmware versions.
+Node ids are B&R-style strings, written as templates in the YAML (:class:`OpcUaNodeMap`):
+``::AsGlobalPV:pressure_cmd_bar[{channel}]`` names element ``channel`` of the PLC array
+``::AsGlobalPV:pressure_cmd_bar``. A B&R PLC serves both the array node (ValueRank 1) and a
+node per element; with ``layout: arrays`` (the default) the link reads three array nodes and
+writes one per cycle, with ``layout: elements`` one node per value (35 read and 21 written
+for seven modules, about ten times the encoding work on both ends). The namespace index is
+looked up from the namespace URI (B&R: ``http://br-automation.com/OpcUa/PLC/PV/``) at every
+connect, since it differs between PLC firmware versions.
 
 The run loop is synchronous (100 Hz); the asyncua client runs on its own event loop in a
-daemon thread, and each exchange waits for its result with a timeout. A dropped transport is
+daemon thread owned by the link. Each cycle hands that thread one job (the Write, and the
+next cycle's Read sent with it) and collects its one result at the next cycle's start, with
+a timeout. The request parameters are built once per connection. A dropped transport is
 never reused (a reused asyncua client can hang): a new client is made in the background, and
 exchanges fail with :class:`~pneutrunk.modules.hardware.adapter.CommunicationError` until it is
 connected.
@@ -68,6 +73,13 @@ class OpcUaWriteRejectedError(CommunicationError):
         super().__init__(adapter, f"write of {node} refused: {status}")
 
 
+#: How the cyclic values are addressed: one node per PLC array, or one per element.
+NODE_LAYOUTS = ("arrays", "elements")
+#: The index each cyclic template ends with when its PLC variable is an array.
+ARRAY_INDEX = {"pressure_cmd_bar": "channel", "pressure_bar": "channel",
+               "tilt_x_deg": "module", "tilt_y_deg": "module"}
+
+
 @dataclass(frozen=True)
 class OpcUaNodeMap:
     """Where the PLC keeps each value: string node id templates.
@@ -82,6 +94,9 @@ class OpcUaNodeMap:
         tilt_y_deg: Tilt ``alpha_y`` of one module [deg] (REAL, read).
         status: PLC status word (DINT, 0 = running; subscribed), ``None``: not served.
         alarm: PLC alarm text (STRING, subscribed), ``None``: not served.
+        layout: ``"arrays"``: the four cyclic templates end in ``[{channel}]`` (pressures) or
+            ``[{module}]`` (tilts) and the link exchanges the array nodes they are elements
+            of (the id without that subscript); ``"elements"``: one node per value.
     """
 
     pressure_cmd_bar: str = "::AsGlobalPV:pressure_cmd_bar[{channel}]"
@@ -90,11 +105,36 @@ class OpcUaNodeMap:
     tilt_y_deg: str = "::AsGlobalPV:tilt_y_deg[{module}]"
     status: str | None = "::AsGlobalPV:plc_status"
     alarm: str | None = "::AsGlobalPV:plc_alarm"
+    layout: str = "arrays"
+
+    def __post_init__(self) -> None:
+        if self.layout not in NODE_LAYOUTS:
+            raise ValueError(f"node layout '{self.layout}': expected one of "
+                             f"{', '.join(NODE_LAYOUTS)}")
+        if self.layout == "arrays":
+            for name, index in ARRAY_INDEX.items():
+                if self.array_id(name) is None:
+                    raise ValueError(f"{name} '{getattr(self, name)}': layout 'arrays' needs "
+                                     f"the array's id followed by '[{{{index}}}]' (or "
+                                     "layout 'elements')")
 
     @staticmethod
     def expand(template: str, module: int, bellows: int = 0) -> str:
         """The node id string of ``template`` for one module (and bellows)."""
         return template.format(module=module, bellows=bellows, channel=3 * module + bellows)
+
+    def array_id(self, name: str) -> str | None:
+        """The id of the PLC array whose elements the cyclic template ``name`` names.
+
+        ``::AsGlobalPV:pressure_bar[{channel}]`` is element ``channel`` of
+        ``::AsGlobalPV:pressure_bar`` (B&R's naming); ``None`` if the template is not of that
+        form.
+        """
+        template, subscript = getattr(self, name), f"[{{{ARRAY_INDEX[name]}}}]"
+        if not template.endswith(subscript):
+            return None
+        base = template[:-len(subscript)]
+        return base if base and "{" not in base else None
 
 
 @dataclass(frozen=True)
@@ -208,19 +248,75 @@ class _StatusHandler:
 
 
 @dataclass
+class _CyclicNodes:
+    """The cycle's requests on one connection, prepared at connect (the nodes never change).
+
+    Attributes:
+        read: The Read of every cyclic reading (array nodes or element nodes).
+        read_ids: ``ns=N;s=...`` of each node read, for messages.
+        read_lengths: Values each node read holds (1 for an element node).
+        pick: Positions in the concatenated read values of the used slots' ``alpha_x``,
+            then ``alpha_y``, then bellows pressures (slot-major).
+        command_id: The setpoint array node (layout ``arrays``), else ``None``.
+        command_ids: Element setpoint nodes, ``[slot][bellows]`` (layout ``elements``).
+        command_image: The setpoint array as last sent (layout ``arrays``): a Write sends
+            it whole, so slots not written this time keep what they had.
+    """
+
+    read: Any
+    read_ids: list[str]
+    read_lengths: list[int]
+    pick: np.ndarray
+    command_id: Any = None
+    command_ids: dict[int, list[Any]] = field(default_factory=dict)
+    command_image: np.ndarray | None = None
+
+
+@dataclass
 class _Session:
     client: Any
-    read_nodes: list
-    write_nodes: list
-    write_ids: list[str]
+    cyclic: _CyclicNodes
     status: _StatusHandler | None
+    namespace: int
+
+
+@dataclass(frozen=True)
+class _CycleResult:
+    """What one cycle's job brought back: the Write's statuses and the prefetched Read.
+
+    Attributes:
+        write: Status codes of the written nodes, or why the Write failed.
+        read: DataValues of the Read sent with it (``None``: not sent), or why it failed.
+    """
+
+    write: list | BaseException
+    read: list | BaseException | None
+
+
+@dataclass(frozen=True)
+class _InFlight:
+    """The cycle's job handed to the client's thread."""
+
+    future: concurrent.futures.Future
+    session: _Session
+    written: tuple[str, ...]
+    read_issued_s: float | None
+
+
+@dataclass(frozen=True)
+class _Prefetched:
+    """A Read sent with the previous Write, collected at this cycle's start."""
+
+    session: _Session
+    values: list | BaseException
+    issued_s: float
 
 
 class OpcUaLink(ChainLink):
     """A batched OPC UA connection to one PLC.
 
-    Only the slots in use are read and written (each node costs the Read about 0.7 ms of
-    asyncua encoding on a loaded machine).
+    Only the slots in use are read and written in layout ``elements`` (each node costs the
+    Read encoding work on both ends); layout ``arrays`` reads the whole arrays.
 
     Args:
         settings: Endpoint, security, node map, timeouts.
@@ -236,8 +332,8 @@ class OpcUaLink(ChainLink):
         self._loop: _EventLoopThread | None = None
         self._session: _Session | None = None
         self._reconnecting: concurrent.futures.Future | None = None
-        self._pending_write: tuple[concurrent.futures.Future, list] | None = None
-        self._prefetch: tuple[concurrent.futures.Future, _Session, float] | None = None
+        self._in_flight: _InFlight | None = None
+        self._prefetched: _Prefetched | None = None
         self.reconnects = 0
 
     # -- ChainLink hooks ---------------------------------------------------------------------
@@ -254,10 +350,8 @@ class OpcUaLink(ChainLink):
         if self._reconnecting is not None:
             self._reconnecting.cancel()
             self._reconnecting = None
-        self._check_pending_write()   # let the last setpoints (a safe state) arrive
-        if self._prefetch is not None:
-            self._prefetch[0].cancel()
-            self._prefetch = None
+        self._settle()   # let the last setpoints (a safe state) arrive
+        self._prefetched = None
         session, self._session = self._session, None
         if session is not None:
             try:
@@ -270,45 +364,55 @@ class OpcUaLink(ChainLink):
     def exchange_read(self) -> LinkSnapshot:
         """One Read of every slot's tilts and readbacks.
 
-        With :attr:`OpcUaSettings.prefetch_read` the Read was already sent right after the
-        previous cycle's Write and is only collected here (its values are those of the
-        PLC's task cycle after that Write, up to one control period older than a Read sent
-        now); otherwise it is sent and waited for now.
+        With :attr:`OpcUaSettings.prefetch_read` the Read was already sent with the previous
+        cycle's Write and is only collected here (its values are those of the PLC's task
+        cycle after that Write, up to one control period older than a Read sent now);
+        otherwise it is sent and waited for now.
         """
-        self._check_pending_write()
+        self._settle()
         session = self._live_session()
-        used, n = self.used_slots, len(self.used_slots)
-        prefetched, self._prefetch = self._prefetch, None
+        prefetched, self._prefetched = self._prefetched, None
         try:
-            if prefetched is not None and prefetched[1] is session:
-                future, _, issued_s = prefetched
-                try:
-                    values = future.result(self.settings.request_timeout_s)
-                except concurrent.futures.TimeoutError:
-                    future.cancel()
-                    raise
+            if prefetched is not None and prefetched.session is session:
+                issued_s, values = prefetched.issued_s, prefetched.values
+                if isinstance(values, BaseException):
+                    raise values
             else:
                 issued_s = self.now_s()
-                values = self._loop.run(session.client.read_attributes(session.read_nodes),
+                values = self._loop.run(session.client.uaclient.read(session.cyclic.read),
                                         self.settings.request_timeout_s)
         except Exception as exc:   # noqa: BLE001 - asyncua raises many kinds on a lost link
             self._dropped(exc)
             raise CommunicationError(self.name, f"read failed: {_describe(exc)}") from exc
-        numbers = np.empty(len(values))
-        for i, dv in enumerate(values):
-            if dv.StatusCode is not None and not dv.StatusCode.is_good():
-                raise CommunicationError(self.name, f"read of {session.read_nodes[i].nodeid} "
-                                                    f"returned {dv.StatusCode.name}")
-            numbers[i] = np.nan if dv.Value is None or dv.Value.Value is None \
-                else float(dv.Value.Value)
+        numbers = self._numbers(session.cyclic, values)
         if session.status is not None and session.status.status != STATUS_OK:
             raise CommunicationError(self.name, f"PLC alarm {session.status.status}: "
                                                 f"{session.status.alarm or 'no text'}")
+        used, n = self.used_slots, len(self.used_slots)
         tilts = np.full((self.slot_count, 2), np.nan)
         pressures = np.full((self.slot_count, 3), np.nan)
         tilts[list(used)] = np.radians(numbers[:2 * n].reshape(2, n).T)
         pressures[list(used)] = numbers[2 * n:].reshape(n, 3)
         return LinkSnapshot(issued_s, tilts, pressures)
+
+    def _numbers(self, cyclic: _CyclicNodes, values: list) -> np.ndarray:
+        """The used slots' readings, in :attr:`_CyclicNodes.pick` order, from a Read's values."""
+        parts = []
+        for node_id, length, dv in zip(cyclic.read_ids, cyclic.read_lengths, values,
+                                       strict=True):
+            if dv.StatusCode is not None and not dv.StatusCode.is_good():
+                raise CommunicationError(self.name, f"read of {node_id} returned "
+                                                    f"{dv.StatusCode.name}")
+            value = None if dv.Value is None else dv.Value.Value
+            if value is None:   # an empty value is no reading: NaN, the safety layer's case
+                parts.append(np.full(length, np.nan))
+                continue
+            part = np.asarray(value, dtype=float).reshape(-1)
+            if part.size != length:
+                raise CommunicationError(self.name, f"read of {node_id}: {part.size} values, "
+                                                    f"{length} at connect")
+            parts.append(part)
+        return np.concatenate(parts)[cyclic.pick]
 
     def exchange_write(self, setpoints_bar: np.ndarray, mask: np.ndarray) -> None:
         """One Write of the setpoints of the masked slots, not waited for.
@@ -316,44 +420,65 @@ class OpcUaLink(ChainLink):
         The PLC applies a setpoint at its next task cycle anyway, so the loop does not wait
         for the Write's answer: it is checked at the next exchange (a refused write makes
         that cycle's reads no answer, see :attr:`write_error`), which takes one round trip
-        off every cycle.
+        off every cycle. The next cycle's Read goes in the same job
+        (:attr:`OpcUaSettings.prefetch_read`).
         """
+        self._settle()
+        session = self._live_session()
+        params, written = self._write_parameters(session, setpoints_bar, mask)
+        prefetch = self.settings.prefetch_read and self._prefetched is None
+        future = self._loop.submit(_write_and_read(session.client, params,
+                                                   session.cyclic.read if prefetch else None))
+        self._in_flight = _InFlight(future, session, written,
+                                    self.now_s() if prefetch else None)
+
+    def _write_parameters(self, session: _Session, setpoints_bar: np.ndarray,
+                          mask: np.ndarray) -> tuple[Any, tuple[str, ...]]:
+        """The Write of the masked slots' setpoints, and the ids of the nodes it writes."""
         from asyncua import ua
 
-        self._check_pending_write()
-        session = self._live_session()
-        nodes, values = [], []
-        for i, slot in enumerate(self.used_slots):
-            if not mask[slot]:
-                continue
-            for b in range(3):
-                nodes.append(session.write_nodes[3 * i + b])
-                values.append(ua.DataValue(ua.Variant(float(setpoints_bar[slot, b]),
-                                                      ua.VariantType.Float)))
-        future = self._loop.submit(session.client.write_values(nodes, values, False))
-        self._pending_write = (future, nodes)
-        if self.settings.prefetch_read and self._prefetch is None:
-            self._prefetch = (self._loop.submit(session.client.read_attributes(
-                session.read_nodes)), session, self.now_s())
+        cyclic, ns = session.cyclic, session.namespace
+        params = ua.WriteParameters()
+        if cyclic.command_image is not None:
+            for slot in self.used_slots:
+                if mask[slot]:
+                    cyclic.command_image[3 * slot:3 * slot + 3] = setpoints_bar[slot]
+            params.NodesToWrite.append(_write_value(cyclic.command_id,
+                                                    cyclic.command_image.tolist()))
+            return params, (_node_text(ns, cyclic.command_id),)
+        written = []
+        for slot in self.used_slots:
+            if mask[slot]:
+                for b, node_id in enumerate(cyclic.command_ids[slot]):
+                    params.NodesToWrite.append(_write_value(node_id,
+                                                            float(setpoints_bar[slot, b])))
+                    written.append(_node_text(ns, node_id))
+        return params, tuple(written)
 
-    def _check_pending_write(self) -> None:
-        """Record in :attr:`write_error` how the previous Write ended (waits if still open)."""
-        pending, self._pending_write = self._pending_write, None
-        if pending is None:
+    def _settle(self) -> None:
+        """Collect the job in flight: record how its Write ended, keep its Read.
+
+        Waits for it if it is still open (at most one request timeout).
+        """
+        job, self._in_flight = self._in_flight, None
+        if job is None:
             return
-        future, nodes = pending
         try:
-            results = future.result(self.settings.request_timeout_s)
+            result = job.future.result(self.settings.request_timeout_s)
         except Exception as exc:   # noqa: BLE001 - asyncua raises many kinds on a lost link
-            future.cancel()
-            self._dropped(exc)
+            job.future.cancel()
+            result = _CycleResult(exc, exc if job.read_issued_s is not None else None)
+        if job.read_issued_s is not None:
+            self._prefetched = _Prefetched(job.session, result.read, job.read_issued_s)
+        if isinstance(result.write, BaseException):
+            self._dropped(result.write)
             self.write_error = CommunicationError(self.name,
-                                                  f"write failed: {_describe(exc)}")
+                                                  f"write failed: {_describe(result.write)}")
             return
-        for node, status in zip(nodes, results, strict=True):
+        for index, status in enumerate(result.write):
             if not status.is_good():
-                self.write_error = OpcUaWriteRejectedError(self.name, status.name,
-                                                           str(node.nodeid))
+                node = job.written[min(index, len(job.written) - 1)]
+                self.write_error = OpcUaWriteRejectedError(self.name, status.name, node)
                 return
         self.write_error = None
 
@@ -423,38 +548,115 @@ class OpcUaLink(ChainLink):
     async def _session_on(self, client: Any) -> _Session:
         from asyncua import ua
 
-        s, nodes, used = self.settings, self.settings.nodes, self.used_slots
+        s, nodes = self.settings, self.settings.nodes
         namespaces = await client.get_namespace_array()
         if s.namespace_uri not in namespaces:
             raise OpcUaConnectError(self.name, f"namespace '{s.namespace_uri}' not served "
                                                f"(the server has {namespaces})")
         ns = namespaces.index(s.namespace_uri)
+        if nodes.layout == "arrays":
+            cyclic = await self._array_nodes(client, ns)
+        else:
+            cyclic = await self._element_nodes(client, ns)
+        status = None
+        if nodes.status is not None or nodes.alarm is not None:
+            watched = [client.get_node(ua.NodeId(i, ns)) for i in (nodes.status, nodes.alarm)
+                       if i is not None]
+            status = _StatusHandler(
+                client.get_node(ua.NodeId(nodes.status, ns)) if nodes.status else None,
+                client.get_node(ua.NodeId(nodes.alarm, ns)) if nodes.alarm else None)
+            subscription = await client.create_subscription(50.0, status)
+            await subscription.subscribe_data_change(watched)
+        return _Session(client, cyclic, status, ns)
 
-        def node(string_id: str) -> Any:
-            return client.get_node(ua.NodeId(string_id, ns))
+    async def _checked_values(self, client: Any, ns: int, string_ids: list[str]) -> list:
+        """One Read of ``string_ids``' values; the first node that does not answer is named."""
+        from asyncua import ua
 
-        read_ids = ([nodes.expand(nodes.tilt_x_deg, k) for k in used]
-                    + [nodes.expand(nodes.tilt_y_deg, k) for k in used]
-                    + [nodes.expand(nodes.pressure_bar, k, b) for k in used
-                       for b in range(3)])
-        write_ids = [nodes.expand(nodes.pressure_cmd_bar, k, b) for k in used
-                     for b in range(3)]
-        read_nodes = [node(i) for i in read_ids]
-        write_nodes = [node(i) for i in write_ids]
-        # Every node must exist: one Read of all of them, naming the first that does not.
-        checks = await client.read_attributes(read_nodes + write_nodes)
-        for string_id, dv in zip(read_ids + write_ids, checks, strict=True):
+        values = await client.uaclient.read(_read_parameters(
+            [ua.NodeId(i, ns) for i in string_ids]))
+        for string_id, dv in zip(string_ids, values, strict=True):
             if dv.StatusCode is not None and not dv.StatusCode.is_good():
                 raise OpcUaConnectError(self.name, f"node 'ns={ns};s={string_id}': "
                                                    f"{dv.StatusCode.name}")
-        status = None
-        if nodes.status is not None or nodes.alarm is not None:
-            watched = [node(i) for i in (nodes.status, nodes.alarm) if i is not None]
-            status = _StatusHandler(node(nodes.status) if nodes.status else None,
-                                    node(nodes.alarm) if nodes.alarm else None)
-            subscription = await client.create_subscription(50.0, status)
-            await subscription.subscribe_data_change(watched)
-        return _Session(client, read_nodes, write_nodes, write_ids, status)
+        return values
+
+    async def _element_nodes(self, client: Any, ns: int) -> _CyclicNodes:
+        """One node per value: the used slots' tilts, readbacks and setpoints."""
+        from asyncua import ua
+
+        nodes, used = self.settings.nodes, self.used_slots
+        read_ids = ([nodes.expand(nodes.tilt_x_deg, k) for k in used]
+                    + [nodes.expand(nodes.tilt_y_deg, k) for k in used]
+                    + [nodes.expand(nodes.pressure_bar, k, b) for k in used for b in range(3)])
+        write_ids = {k: [nodes.expand(nodes.pressure_cmd_bar, k, b) for b in range(3)]
+                     for k in used}
+        await self._checked_values(client, ns, read_ids + [i for k in used
+                                                           for i in write_ids[k]])
+        return _CyclicNodes(
+            read=_read_parameters([ua.NodeId(i, ns) for i in read_ids]),
+            read_ids=[f"ns={ns};s={i}" for i in read_ids], read_lengths=[1] * len(read_ids),
+            pick=np.arange(len(read_ids)),
+            command_ids={k: [ua.NodeId(i, ns) for i in ids] for k, ids in write_ids.items()})
+
+    async def _array_nodes(self, client: Any, ns: int) -> _CyclicNodes:
+        """Three array nodes read (``alpha_x``, ``alpha_y``, readbacks), one written."""
+        from asyncua import ua
+
+        nodes, used = self.settings.nodes, self.used_slots
+        names = ("tilt_x_deg", "tilt_y_deg", "pressure_bar", "pressure_cmd_bar")
+        ids = [nodes.array_id(name) for name in names]
+        values = await self._checked_values(client, ns, ids)
+        lengths = []
+        for name, string_id, dv in zip(names, ids, values, strict=True):
+            value = None if dv.Value is None else dv.Value.Value
+            needed = (used[-1] + 1) * (3 if ARRAY_INDEX[name] == "channel" else 1)
+            if not isinstance(value, list) or len(value) < needed:
+                got = f"{len(value)} values" if isinstance(value, list) else "not an array"
+                raise OpcUaConnectError(self.name, f"node 'ns={ns};s={string_id}': {got}, "
+                                                   f"slot {used[-1]} needs {needed} "
+                                                   "(or layout 'elements')")
+            lengths.append(len(value))
+        length_x, length_y = lengths[0], lengths[1]
+        pick = np.array([k for k in used] + [length_x + k for k in used]
+                        + [length_x + length_y + 3 * k + b for k in used for b in range(3)])
+        return _CyclicNodes(
+            read=_read_parameters([ua.NodeId(i, ns) for i in ids[:3]]),
+            read_ids=[f"ns={ns};s={i}" for i in ids[:3]], read_lengths=lengths[:3], pick=pick,
+            command_id=ua.NodeId(ids[3], ns),
+            command_image=np.asarray(values[3].Value.Value, dtype=float))
+
+
+def _read_parameters(node_ids: list) -> Any:
+    """A Read of the Value attribute of ``node_ids``, built once and sent every cycle."""
+    from asyncua import ua
+
+    params = ua.ReadParameters()
+    for node_id in node_ids:
+        params.NodesToRead.append(ua.ReadValueId(NodeId=node_id,
+                                                 AttributeId=ua.AttributeIds.Value))
+    return params
+
+
+def _write_value(node_id: Any, value: float | list[float]) -> Any:
+    """A WriteValue of REAL (an OPC UA Float) or an array of them."""
+    from asyncua import ua
+
+    return ua.WriteValue(NodeId=node_id, AttributeId=ua.AttributeIds.Value,
+                         Value=ua.DataValue(ua.Variant(value, ua.VariantType.Float)))
+
+
+def _node_text(namespace: int, node_id: Any) -> str:
+    return f"ns={namespace};s={node_id.Identifier}"
+
+
+async def _write_and_read(client: Any, write: Any, read: Any | None) -> _CycleResult:
+    """Send a Write and (if given) a Read at once; wait for both answers."""
+    jobs = [client.uaclient.write(write)]
+    if read is not None:
+        jobs.append(client.uaclient.read(read))
+    results = await asyncio.gather(*jobs, return_exceptions=True)
+    return _CycleResult(results[0], results[1] if read is not None else None)
 
 
 async def _apply_security(client: Any, security: OpcUaSecurity, name: str) -> None:

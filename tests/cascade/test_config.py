@@ -186,6 +186,8 @@ def test_a_chain_adapter_applies_to_every_module_unless_one_names_its_own() -> N
      3, "adapter.security", "needs 'certificate' and 'private_key'"),
     ("{kind: opcua, endpoint: 'http://10.0.0.1', security: none}", 3, "adapter.endpoint",
      "should match pattern"),
+    ("{kind: opcua, endpoint: 'opc.tcp://10.0.0.1', security: none, nodes: {tilt_x_deg: "
+     "'::PLC:alpha_x'}}", 3, "adapter.nodes", "tilt_x_deg '::PLC:alpha_x': layout 'arrays' needs"),
     ("{kind: udp, plc_address: 10.0.0.2}", 3, "adapter.scale_per_bar",
      "required field is missing"),
     ("{kind: udp, plc_address: 10.0.0.2, scale_per_bar: 100, plc_port: 70000}", 3,

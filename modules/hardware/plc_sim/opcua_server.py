@@ -1,10 +1,12 @@
 """The simulated PLC over OPC UA: an asyncua server with a B&R-style address space.
 
 Process variables live in the namespace ``http://br-automation.com/OpcUa/PLC/PV/`` under
-B&R-style string ids (``::AsGlobalPV:pressure_cmd_bar[0]``, one node per array element, as B&R
-serves them), built from the same :class:`~pneutrunk.modules.hardware.opcua.OpcUaNodeMap` the
-client uses. Another namespace is registered first, so the index is not the first free one
-and a client that hard-codes it fails.
+B&R-style string ids built from the same
+:class:`~pneutrunk.modules.hardware.opcua.OpcUaNodeMap` the client uses. As a B&R PLC does, it
+serves each PLC array both as one node (``::AsGlobalPV:pressure_cmd_bar``, ValueRank 1, REAL)
+and as a node per element (``::AsGlobalPV:pressure_cmd_bar[0]``), so a client may use either
+layout; both address the same process image. Another namespace is registered first, so the
+index is not the first free one and a client that hard-codes it fails.
 
 Security as configured: ``Basic256Sha256`` (SignAndEncrypt and Sign) with the server's
 certificate, and username/password users and/or trusted client certificates; or no security
@@ -168,46 +170,72 @@ async def serve_opcua(twin: PlcTwin, settings: OpcUaServerSettings,
             await node.set_writable()
         return node.nodeid
 
-    cmd = [await variable(nodes.expand(nodes.pressure_cmd_bar, k, b), 0.0,
-                          ua.VariantType.Float, True) for k in range(slots) for b in range(3)]
+    async def array(string_id: str, length: int, writable: bool = False):
+        """A REAL array variable (ValueRank 1), as B&R serves a PLC array."""
+        node = await folder.add_variable(ua.NodeId(string_id, ns),
+                                         ua.QualifiedName(string_id, ns),
+                                         ua.Variant([0.0] * length, ua.VariantType.Float))
+        await node.write_value_rank(ua.ValueRank.OneDimension)
+        await node.write_array_dimensions([length])
+        if writable:
+            await node.set_writable()
+        return node.nodeid
+
     # Written setpoints land in the PLC's input image (the task reads it every cycle).
     commands = np.zeros(3 * slots)
+    # Readings are served from the latest process image when a client reads them (no
+    # per-cycle writes into the address space: they cost the task ~2.5 ms per cycle).
+    current = {"image": twin.image}
+    channels = [(k, b) for k in range(slots) for b in range(3)]
 
-    def command_setter(index: int):
+    def served(value_of: Callable[[], float | list[float]]):
+        """A read callback serving the current process image (element or whole array)."""
+        def callback(nodeid, attr):
+            return ua.DataValue(ua.Variant(value_of(), ua.VariantType.Float))
+        return callback
+
+    def command_setter(first: int, count: int):
         def setter(nodedata, attr, datavalue) -> None:
-            commands[index] = float(datavalue.Value.Value)
+            value = np.asarray(datavalue.Value.Value, dtype=float).reshape(-1)
+            if value.size != count:   # the whole request is refused (a ServiceFault)
+                raise ua.uaerrors.BadTypeMismatch()
+            commands[first:first + count] = value
             twin.mark_commanded()
         return setter
 
-    for i, node_id in enumerate(cmd):
-        server.set_attribute_value_setter(node_id, command_setter(i))
-    readback = [await variable(nodes.expand(nodes.pressure_bar, k, b), 0.0,
-                               ua.VariantType.Float) for k in range(slots) for b in range(3)]
-    tilt_x = [await variable(nodes.expand(nodes.tilt_x_deg, k), 0.0, ua.VariantType.Float)
-              for k in range(slots)]
-    tilt_y = [await variable(nodes.expand(nodes.tilt_y_deg, k), 0.0, ua.VariantType.Float)
-              for k in range(slots)]
+    cmd = []   # every setpoint node: element nodes and the array node
+    for i, (k, b) in enumerate(channels):
+        node_id = await variable(nodes.expand(nodes.pressure_cmd_bar, k, b), 0.0,
+                                 ua.VariantType.Float, True)
+        server.set_attribute_value_setter(node_id, command_setter(i, 1))
+        server.set_attribute_value_callback(node_id, served(lambda i=i: float(commands[i])))
+        cmd.append(node_id)
+    for k, b in channels:
+        node_id = await variable(nodes.expand(nodes.pressure_bar, k, b), 0.0,
+                                 ua.VariantType.Float)
+        server.set_attribute_value_callback(
+            node_id, served(lambda k=k, b=b: float(current["image"].pressures_bar[k, b])))
+    for k in range(slots):
+        for axis, template in enumerate((nodes.tilt_x_deg, nodes.tilt_y_deg)):
+            node_id = await variable(nodes.expand(template, k), 0.0, ua.VariantType.Float)
+            server.set_attribute_value_callback(
+                node_id, served(lambda k=k, a=axis: float(current["image"].tilts_deg[k, a])))
+    arrays = {"pressure_bar": lambda: current["image"].pressures_bar.reshape(-1).tolist(),
+              "tilt_x_deg": lambda: current["image"].tilts_deg[:, 0].tolist(),
+              "tilt_y_deg": lambda: current["image"].tilts_deg[:, 1].tolist()}
+    for name, value_of in arrays.items():
+        if nodes.array_id(name) is not None:
+            node_id = await array(nodes.array_id(name), len(value_of()))
+            server.set_attribute_value_callback(node_id, served(value_of))
+    if nodes.array_id("pressure_cmd_bar") is not None:
+        node_id = await array(nodes.array_id("pressure_cmd_bar"), commands.size, True)
+        server.set_attribute_value_setter(node_id, command_setter(0, commands.size))
+        server.set_attribute_value_callback(node_id, served(lambda: commands.tolist()))
+        cmd.append(node_id)
     if nodes.status:   # the simulated PLC never raises an alarm of its own
         await variable(nodes.status, STATUS_OK, ua.VariantType.Int32)
     if nodes.alarm:
         await variable(nodes.alarm, "", ua.VariantType.String)
-
-    # Readings are served from the latest process image when a client reads them (no
-    # per-cycle writes into the address space: they cost the task ~2.5 ms per cycle).
-    current = {"image": twin.image}
-
-    def reader(value_of: Callable[[object], float]):
-        def callback(nodeid, attr):
-            return ua.DataValue(ua.Variant(float(value_of(current["image"])),
-                                           ua.VariantType.Float))
-        return callback
-
-    for k in range(slots):
-        server.set_attribute_value_callback(tilt_x[k], reader(lambda im, k=k: im.tilts_deg[k, 0]))
-        server.set_attribute_value_callback(tilt_y[k], reader(lambda im, k=k: im.tilts_deg[k, 1]))
-        for b in range(3):
-            server.set_attribute_value_callback(
-                readback[3 * k + b], reader(lambda im, k=k, b=b: im.pressures_bar[k, b]))
 
     rejecting = False
     async with server:

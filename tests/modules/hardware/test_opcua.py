@@ -48,16 +48,22 @@ def _endpoint() -> str:
         return f"opc.tcp://127.0.0.1:{s.getsockname()[1]}"
 
 
-def _insecure(endpoint: str, **kwargs) -> OpcUaSettings:
+LAYOUTS = ("arrays", "elements")
+
+
+def _insecure(endpoint: str, layout: str = "arrays", **kwargs) -> OpcUaSettings:
     return OpcUaSettings(endpoint, OpcUaSecurity("none"), slot_count=4,
-                         request_timeout_s=2.0, **kwargs)
+                         request_timeout_s=2.0, nodes=kwargs.pop("nodes", OpcUaNodeMap(
+                             layout=layout)), **kwargs)
 
 
-def _secure(endpoint: str, certs, username: str | None = "cascade") -> OpcUaSettings:
+def _secure(endpoint: str, certs, username: str | None = "cascade",
+            layout: str = "arrays") -> OpcUaSettings:
     return OpcUaSettings(endpoint, OpcUaSecurity(
         "Basic256Sha256", "SignAndEncrypt", str(certs.client_certificate),
         str(certs.client_key), str(certs.server_certificate), username,
-        PASSWORD_ENV if username else None), slot_count=4, request_timeout_s=2.0)
+        PASSWORD_ENV if username else None), nodes=OpcUaNodeMap(layout=layout), slot_count=4,
+        request_timeout_s=2.0)
 
 
 def _adapters(link: OpcUaLink, slots=(0, 1)) -> list[LinkModuleAdapter]:
@@ -80,18 +86,22 @@ def _close(adapters) -> None:
         a.close()
 
 
-def test_round_trip_with_batched_read_and_write(chain2: ChainModel, serving) -> None:
+@pytest.mark.parametrize("layout", LAYOUTS)
+def test_round_trip_with_batched_read_and_write(chain2: ChainModel, serving, layout) -> None:
     endpoint = _endpoint()
     twin = PlcTwin(chain2, 4, PlcFaults())
     with serving(lambda ready: serve_opcua(twin, OpcUaServerSettings(endpoint), ready)), \
             warnings.catch_warnings():
         warnings.simplefilter("ignore", InsecureLinkWarning)
-        link = OpcUaLink(_insecure(endpoint), 5.0, used_slots=(0, 1))
+        link = OpcUaLink(_insecure(endpoint, layout), 5.0, used_slots=(0, 1))
         adapters = _adapters(link)
         for _ in range(30):
             readings = _cycle(adapters, [(3.0, 2.5, 3.5), (1.0, 4.0, 2.0)])
             time.sleep(0.01)
+        sent = link._session.cyclic   # noqa: SLF001 - our own session
         _close(adapters)
+    # One Read per cycle: three array nodes, or a node per value of the used slots.
+    assert len(sent.read.NodesToRead) == (3 if layout == "arrays" else 2 * 2 + 2 * 3)
     assert np.allclose(twin.setpoints_bar[:2], [(3.0, 2.5, 3.5), (1.0, 4.0, 2.0)])
     assert np.allclose(twin.setpoints_bar[2:], 0.0)
     # The readback follows the regulators (first-order lag, 0.3 s of commanding).
@@ -107,23 +117,66 @@ def test_the_namespace_index_comes_from_the_uri(chain2: ChainModel, serving) -> 
             warnings.catch_warnings():
         warnings.simplefilter("ignore", InsecureLinkWarning)
         adapters = _adapters(OpcUaLink(_insecure(endpoint), 5.0, used_slots=(0, 1)))
-        node = adapters[0].link._session.read_nodes[0].nodeid   # noqa: SLF001 - our own
+        node = adapters[0].link._session.cyclic.read.NodesToRead[0].NodeId   # noqa: SLF001
         _close(adapters)
         wrong = OpcUaLink(_insecure(endpoint, namespace_uri="urn:not:served"), 5.0)
         with pytest.raises(OpcUaConnectError, match="namespace 'urn:not:served' not served"):
             LinkModuleAdapter(wrong, 0, "m1").configure()
-    assert node.NamespaceIndex == 3 and node.Identifier == "::AsGlobalPV:tilt_x_deg[0]"
+    assert node.NamespaceIndex == 3 and node.Identifier == "::AsGlobalPV:tilt_x_deg"
 
 
-def test_a_missing_node_is_named_at_connect(chain2: ChainModel, serving) -> None:
+@pytest.mark.parametrize(("layout", "named"), [("arrays", r"::Task1:alpha_y'"),
+                                               ("elements", r"::Task1:alpha_y\[0\]'")])
+def test_a_missing_node_is_named_at_connect(chain2: ChainModel, serving, layout, named) -> None:
     endpoint = _endpoint()
     twin = PlcTwin(chain2, 4, PlcFaults())
     with serving(lambda ready: serve_opcua(twin, OpcUaServerSettings(endpoint), ready)), \
             warnings.catch_warnings():
         warnings.simplefilter("ignore", InsecureLinkWarning)
-        settings = _insecure(endpoint, nodes=OpcUaNodeMap(tilt_y_deg="::Task1:alpha_y[{module}]"))
-        with pytest.raises(OpcUaConnectError, match=r"::Task1:alpha_y\[0\]': BadNodeIdUnknown"):
+        settings = _insecure(endpoint, nodes=OpcUaNodeMap(
+            tilt_y_deg="::Task1:alpha_y[{module}]", layout=layout))
+        with pytest.raises(OpcUaConnectError, match=f"{named}: BadNodeIdUnknown"):
             LinkModuleAdapter(OpcUaLink(settings, 5.0), 0, "m1").configure()
+
+
+def test_an_array_too_short_for_the_slots_is_named_at_connect(chain2, serving) -> None:
+    """The PLC serves 2 slots; the link is told the module sits on slot 3."""
+    endpoint = _endpoint()
+    twin = PlcTwin(chain2, 2, PlcFaults())
+    with serving(lambda ready: serve_opcua(twin, OpcUaServerSettings(endpoint), ready)), \
+            warnings.catch_warnings():
+        warnings.simplefilter("ignore", InsecureLinkWarning)
+        link = OpcUaLink(_insecure(endpoint), 5.0, used_slots=(3,))
+        with pytest.raises(OpcUaConnectError) as info:
+            LinkModuleAdapter(link, 3, "m4").configure()
+    message = str(info.value)
+    assert "tilt_x_deg': 2 values, slot 3 needs 4" in message and "\n" not in message
+
+
+@pytest.mark.parametrize("name", ["pressure_cmd_bar", "tilt_x_deg"])
+def test_the_array_layout_needs_element_templates_of_an_array(name: str) -> None:
+    with pytest.raises(ValueError, match=f"{name} '::PLC:x': layout 'arrays' needs"):
+        OpcUaNodeMap(**{name: "::PLC:x"})
+    OpcUaNodeMap(**{name: "::PLC:x"}, layout="elements")   # one node for all: its own choice
+
+
+def test_a_safe_state_of_one_slot_keeps_the_others_setpoints(chain2, serving) -> None:
+    """Layout ``arrays`` writes the whole setpoint array; the other slots keep theirs."""
+    endpoint = _endpoint()
+    twin = PlcTwin(chain2, 4, PlcFaults())
+    with serving(lambda ready: serve_opcua(twin, OpcUaServerSettings(endpoint), ready)), \
+            warnings.catch_warnings():
+        warnings.simplefilter("ignore", InsecureLinkWarning)
+        adapters = _adapters(OpcUaLink(_insecure(endpoint), 5.0, used_slots=(0, 1)))
+        for _ in range(5):
+            _cycle(adapters, [(3.0, 2.5, 3.5), (1.0, 4.0, 2.0)])
+            time.sleep(0.02)
+        adapters[1].on_error("test: vent slot 1")   # the fault path: sent at once, alone
+        for _ in range(5):   # the PLC's next task cycles take it
+            time.sleep(0.02)
+            adapters[0].read()
+        _close(adapters)
+    assert np.allclose(twin.setpoints_bar[:2], [(3.0, 2.5, 3.5), (0.0, 0.0, 0.0)])
 
 
 def test_security_none_warns(chain2: ChainModel, serving) -> None:
@@ -194,15 +247,17 @@ def test_the_certificate_as_user_identity(chain2, certificates, serving) -> None
     assert np.allclose(twin.setpoints_bar[0], 1.5)
 
 
+@pytest.mark.parametrize(("layout", "node"), [("arrays", "s=::AsGlobalPV:pressure_cmd_bar "),
+                                              ("elements", "s=::AsGlobalPV:pressure_cmd_bar[0]")])
 def test_rejected_writes_raise_bad_user_access_denied(chain2, certificates, serving,
-                                                      monkeypatch) -> None:
+                                                      monkeypatch, layout, node) -> None:
     monkeypatch.setenv(PASSWORD_ENV, "s3cret")
     endpoint = _endpoint()
     twin = PlcTwin(chain2, 4, PlcFaults(reject_writes_after_s=0.3))
     with serving(lambda ready: serve_opcua(twin, _secure_server(endpoint, certificates),
                                            ready)):
-        adapters = _adapters(OpcUaLink(_secure(endpoint, certificates), 5.0, used_slots=(0,)),
-                             (0,))
+        adapters = _adapters(OpcUaLink(_secure(endpoint, certificates, layout=layout), 5.0,
+                                       used_slots=(0,)), (0,))
         failed = None
         for _ in range(200):
             try:
@@ -216,7 +271,7 @@ def test_rejected_writes_raise_bad_user_access_denied(chain2, certificates, serv
     # The refusal makes the cycle's reads no answer (the safety layer's watchdog trips).
     assert failed is not None and "setpoints not accepted" in str(failed)
     assert isinstance(refused, OpcUaWriteRejectedError)
-    assert refused.status == "BadUserAccessDenied" and "pressure_cmd_bar[0]" in str(failed)
+    assert refused.status == "BadUserAccessDenied" and node in str(failed)
 
 
 def test_a_dropped_transport_reconnects_with_a_new_client(chain2: ChainModel, serving) -> None:
