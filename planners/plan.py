@@ -4,24 +4,27 @@
 the runtime follows (``Chain.follow``), or refuses it:
 
 1. **Segments** from the start pose (:func:`~pneutrunk.planners.waypoints.build_segments`).
-2. **Limits per segment through the Jacobian.** Each segment is sampled (every
-   :data:`JACOBIAN_SAMPLE_M` of tip travel, at least three samples); each sample is resolved
-   warm-started from the previous one, and at its tilts the frame Jacobian (Pinocchio,
-   ``LOCAL_WORLD_ALIGNED``, the resolver's own model) maps the task's rate per unit of path
-   parameter (tip direction; the geodesic's angular rate for pose goals, its part across
-   the axis for axis goals) to the least-norm tilt rate, ``dq/ds = J^+ dx/ds``. The
-   segment's speed limit is the lowest of the tip speed, ``tilt_rate / max |dq_k/ds|``, each
-   module's ``P_agr`` rate limit over its ``|dP_k/ds|``, and on arcs
+2. **Timing** with ruckig (:func:`~pneutrunk.planners.timing.time_segments`) under the tip's
+   limits, each module's ``P_agr`` rate limit over its ``|dP_k/ds|``, and on arcs
    ``sqrt(a_c r)`` with the centripetal share ``a_c`` of the acceleration limit.
-3. **Timing** with ruckig (:func:`~pneutrunk.planners.timing.time_segments`).
-4. **Feasibility.** The timed path is sampled every task period and at every waypoint's
+3. **Feasibility.** The timed path is sampled every task period and at every waypoint's
    time; every sample is resolved warm-started from the previous one, as the runtime will.
    The first sample the resolver leaves farther than the path's tolerance (0.1 mm,
    0.1 deg by default) refuses the path
-   (:class:`InfeasibleSample`: time, waypoint, status, residual). The tilt and ``P_agr``
-   rates between samples are checked against the limits; a segment that exceeds one (the
-   Jacobian's first-order estimate missed) is slowed by the excess and the path timed and
-   checked again, at most :data:`RETIMES` times, after which the excess refuses the path.
+   (:class:`InfeasibleSample`: time, waypoint, status, residual).
+4. **Limits per segment through the Jacobian**, at the resolved samples of that check
+   (every :data:`JACOBIAN_SAMPLE_M` of tip travel on each segment, at least three per
+   segment): the frame Jacobian (Pinocchio, ``LOCAL_WORLD_ALIGNED``, the resolver's own
+   model) at the resolved tilts maps the task's rate per unit of path parameter (tip
+   direction; the geodesic's angular rate for pose goals, its part across the axis for
+   axis goals) to the least-norm tilt rate, ``dq/ds = J^+ dx/ds``; the segment's speed
+   may not exceed ``tilt_rate / max |dq_k/ds|``. The tilt and ``P_agr`` rates between
+   samples are checked against the limits too. A segment that exceeds either (faster
+   than the Jacobian allows, or a rate above its limit) is slowed and the path timed and
+   checked again, at most :data:`RETIMES` times, after which a rate still above its
+   limit refuses the path. Taking the Jacobian at the check's own samples (not at
+   samples resolved beforehand) spares a second series of resolves on every path whose
+   tilt rates stay within the limit at the tip's speed, the common case.
 
 Nothing here touches a robot: the resolver is a pure computation.
 """
@@ -30,7 +33,6 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -250,27 +252,6 @@ def _segment_limits(segment: Segment, limits: MotionLimits,
     return SegmentLimits(speed, speed / ramp_s, speed / ramp_s / jerk_s)
 
 
-def _jacobian_check(resolver: Resolver, segments: Sequence[Segment],
-                    sequence: _Sequence) -> list[np.ndarray]:
-    """Highest ``|dq_k/ds|`` of every segment over its samples (stops at an unreachable one)."""
-    n = resolver.module_count
-    out: list[np.ndarray] = []
-    reachable = True
-    for segment in segments:
-        worst = np.zeros(n)
-        if reachable:
-            count = max(3, math.ceil(segment.curve.length_m / JACOBIAN_SAMPLE_M) + 1)
-            for s in np.linspace(0.0, segment.parameter_length, count):
-                result = sequence.solve(segment.goal_at(float(s)))
-                if not _followable(result, sequence.spec):
-                    reachable = False   # the resolved check below reports it, timed
-                    break
-                worst = np.maximum(worst, _tilt_rate_per_parameter(sequence, segment,
-                                                                   float(s), result))
-        out.append(worst)
-    return out
-
-
 def _at(spec: PathSpec, waypoint: Waypoint, pose: pin.SE3, stiffness_bar: np.ndarray) -> bool:
     """Whether ``pose`` is within the path's tolerances of ``waypoint`` (world coordinates)."""
     goal = waypoint_goal(waypoint, spec.frame, stiffness_bar)
@@ -317,38 +298,73 @@ def _sample_times(timed: TimedPath, period_s: float) -> tuple[np.ndarray, np.nda
     return times[order], on_grid[order]
 
 
+def _jacobian_spacing(segment: Segment) -> float:
+    """Parameter spacing of the Jacobian samples on ``segment`` (at least three per segment)."""
+    count = max(3, math.ceil(segment.curve.length_m / JACOBIAN_SAMPLE_M) + 1)
+    return segment.parameter_length / (count - 1)
+
+
 @dataclass(frozen=True)
 class _Checked:
+    """What one resolved pass over the timed path found.
+
+    Attributes:
+        samples: The resolved samples (up to the infeasible one).
+        goals: The goals of the task-period samples.
+        tip_speed_m_s: ``(K,)`` the reference's tip speed at each sample [m/s].
+        peak_parameter_speed: ``(S,)`` highest ``ds/dt`` of each segment's samples.
+        tilt_per_parameter: ``(S, N)`` highest ``|dq_k/ds|`` over each segment's Jacobian
+            samples [rad/m, or rad for a still tip].
+        infeasible: The first sample that cannot be followed (``None``: feasible).
+    """
+
     samples: PlanSamples
     goals: tuple[Goal, ...]
+    tip_speed_m_s: np.ndarray
+    peak_parameter_speed: np.ndarray
+    tilt_per_parameter: np.ndarray
     infeasible: InfeasibleSample | None
 
 
 def _check(spec: PathSpec, timed: TimedPath, sequence: _Sequence,
            period_s: float) -> _Checked:
-    """Resolve the samples in time order; stop at the first unreachable one."""
+    """Resolve the samples in time order, the Jacobian at some; stop at the first unreachable."""
     times, on_grid = _sample_times(timed, period_s)
-    tilts, stiffness, tips, segment_of, goals = [], [], [], [], []
+    segments = timed.segments
+    n = sequence.tilts_rad.shape[0]
+    spacing = [_jacobian_spacing(s) for s in segments]
+    next_jacobian = np.zeros(len(segments))     # parameter of each segment's next sample
+    peak_speed = np.zeros(len(segments))
+    tilt_per_parameter = np.zeros((len(segments), n))
+    tilts, stiffness, tips, segment_of, goals, speeds = [], [], [], [], [], []
     infeasible = None
-    for t in times:
-        index = timed.segment_index(float(t))
-        goal = timed.evaluate(float(t))
+    for t in times.tolist():
+        index, s, ds_dt, _ = timed.locate(t)
+        segment = segments[index]
+        goal = segment.goal_at(s) if t < timed.duration_s else timed.final_goal
         result = sequence.solve(goal)
         if not _followable(result, spec):
-            infeasible = _refusal(spec, float(t), timed.segments[index].waypoint_index, result)
+            infeasible = _refusal(spec, t, segment.waypoint_index, result)
             break
-        tilts.append(sequence.tilts_rad.copy())
-        stiffness.append(sequence.stiffness_bar.copy())
-        tips.append(np.asarray(goal.position_m))
+        if s >= next_jacobian[index] - 1e-12:
+            np.maximum(tilt_per_parameter[index],
+                       _tilt_rate_per_parameter(sequence, segment, s, result),
+                       out=tilt_per_parameter[index])
+            next_jacobian[index] = s + spacing[index]
+        peak_speed[index] = max(peak_speed[index], ds_dt)
+        tilts.append(sequence.tilts_rad)        # the sequence replaces, never mutates, them
+        stiffness.append(sequence.stiffness_bar)
+        tips.append(goal.position_m)
         segment_of.append(index)
         goals.append(goal)
+        speeds.append(ds_dt if segment.moves_tip else 0.0)
     k = len(tilts)
-    n = sequence.tilts_rad.shape[0]
     samples = PlanSamples(times[:k], on_grid[:k], np.asarray(segment_of, dtype=int),
-                          np.asarray(tips).reshape(k, 3), np.asarray(tilts).reshape(k, n, 2),
-                          np.asarray(stiffness).reshape(k, n))
-    grid_goals = tuple(g for g, g_on in zip(goals, on_grid[:k], strict=True) if g_on)
-    return _Checked(samples, grid_goals, infeasible)
+                          np.asarray(tips, dtype=float).reshape(k, 3),
+                          np.asarray(tilts).reshape(k, n, 2), np.asarray(stiffness).reshape(k, n))
+    grid_goals = tuple(g for g, g_on in zip(goals, on_grid[:k].tolist(), strict=True) if g_on)
+    return _Checked(samples, grid_goals, np.asarray(speeds, dtype=float), peak_speed,
+                    tilt_per_parameter, infeasible)
 
 
 def _grid_rates(samples: PlanSamples,
@@ -366,12 +382,12 @@ def _grid_rates(samples: PlanSamples,
     return tilt_rate, p_rate, samples.segment[grid][1:]
 
 
-def _peaks(timed: TimedPath, samples: PlanSamples, period_s: float) -> PlanPeaks:
+def _peaks(checked: _Checked, period_s: float) -> PlanPeaks:
+    samples = checked.samples
     n = samples.tilts_rad.shape[1]
     tilt_rate, p_rate, _ = _grid_rates(samples, period_s)
-    speeds = [timed.tip_speed_m_s(float(t)) for t in samples.time_s]
     zeros = np.zeros(n)
-    return PlanPeaks(float(max(speeds, default=0.0)),
+    return PlanPeaks(float(checked.tip_speed_m_s.max(initial=0.0)),
                      tilt_rate.max(axis=0) if tilt_rate.size else zeros,
                      np.maximum(p_rate, 0.0).max(axis=0) if p_rate.size else zeros,
                      np.maximum(-p_rate, 0.0).max(axis=0) if p_rate.size else zeros)
@@ -433,9 +449,8 @@ def plan(spec: PathSpec, resolver: Resolver, start_tilts_rad: np.ndarray,
         # Exactly where the user put it, not the resolver's residual off.
         here = pin.SE3(chain.model.tip_pose(tilts0).rotation, np.asarray(approach.position_m))
     segments = build_segments(spec, here, stiffness0)
-    tilt_rates = _jacobian_check(resolver, segments, _Sequence(resolver, spec, tilts0, stiffness0))
-    seg_limits = [_segment_limits(s, limits, r) for s, r in zip(segments, tilt_rates,
-                                                                 strict=True)]
+    n = tilts0.shape[0]
+    seg_limits = [_segment_limits(s, limits, np.zeros(n)) for s in segments]
     retimes = 0
     while True:
         timed = time_segments(segments, seg_limits, spec.minimum_duration_s)
@@ -443,11 +458,17 @@ def plan(spec: PathSpec, resolver: Resolver, start_tilts_rad: np.ndarray,
         infeasible = checked.infeasible
         if infeasible is not None:
             break
+        # The Jacobian's speed limits at the resolved samples, and the rates between them.
+        allowed = [_segment_limits(s, limits, r).velocity
+                   for s, r in zip(segments, checked.tilt_per_parameter, strict=True)]
+        too_fast = checked.peak_parameter_speed > np.asarray(allowed) * (1.0 + RATE_TOLERANCE)
         excess = _excess(checked.samples, limits, task_period_s, len(segments))
         over = excess > 1.0 + RATE_TOLERANCE
-        if not over.any():
+        if not (over.any() or too_fast.any()):
             break
         if retimes == RETIMES:
+            if not over.any():
+                break    # the rates hold: only the first-order estimate says otherwise
             worst = int(np.argmax(excess))
             item = segments[worst].waypoint_index
             infeasible = InfeasibleSample(
@@ -456,14 +477,23 @@ def plan(spec: PathSpec, resolver: Resolver, start_tilts_rad: np.ndarray,
                 f"stays {excess[worst]:.2f} times its limit after {RETIMES} slow-downs")
             break
         retimes += 1
-        seg_limits = [SegmentLimits(lim.velocity / (r * (1.0 + RATE_TOLERANCE)),
-                                    lim.acceleration, lim.jerk) if o else lim
-                      for lim, r, o in zip(seg_limits, excess, over, strict=True)]
+        seg_limits = [_slowed(lim, cap if fast else math.inf,
+                              lim.velocity / (r * (1.0 + RATE_TOLERANCE)) if o else math.inf)
+                      for lim, cap, fast, r, o in zip(seg_limits, allowed, too_fast, excess,
+                                                      over, strict=True)]
     if infeasible is None:
         timed = timed.with_grid(task_period_s, checked.goals)
     return Plan(spec, approach, tilts0, timed, limits, infeasible, checked.samples,
-                _peaks(timed, checked.samples, task_period_s), float(task_period_s), retimes,
+                _peaks(checked, task_period_s), float(task_period_s), retimes,
                 time.perf_counter() - started)
+
+
+def _slowed(limits: SegmentLimits, *speeds: float) -> SegmentLimits:
+    """``limits`` with the speed lowered to the lowest of ``speeds`` (if any is lower)."""
+    speed = min(limits.velocity, *speeds)
+    if speed >= limits.velocity:
+        return limits
+    return SegmentLimits(speed, limits.acceleration, limits.jerk)
 
 
 __all__ = ["CENTRIPETAL_SHARE", "JACOBIAN_SAMPLE_M", "RATE_TOLERANCE", "RETIMES",

@@ -124,6 +124,11 @@ class TimedPath:
         length = self.segments[i].parameter_length
         return i, min(max(p[0], 0.0), length), v[0], a[0]
 
+    @property
+    def final_goal(self) -> Goal:
+        """The goal at the end of the path, which holds from ``duration_s`` on."""
+        return self._final
+
     def segment_index(self, t_s: float) -> int:
         """Index of the segment the path is on at ``t_s`` [s]."""
         return self.locate(t_s)[0]
