@@ -295,7 +295,8 @@ class Resolver:
         pin.updateFramePlacement(self._model, self._data, frame)
         jac = pin.getFrameJacobian(self._model, self._data, frame,
                                    pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-        return q, self._data.oMf[frame], jac[:, self._q_of_tilt]
+        # take: the same columns as fancy indexing, a third of its cost on a (6, 2N) array.
+        return q, self._data.oMf[frame], jac.take(self._q_of_tilt, axis=1)
 
     def _pressure_violation(self, pressures: np.ndarray) -> np.ndarray:
         return np.maximum(pressures - self._pressure_upper_bar,
@@ -723,8 +724,9 @@ class Resolver:
         s_min = outcome.min_stiffness_bar
         if s_min is None:   # not already evaluated at these tilts by the last iterate
             s_min = self.load.minimum_bar(it.tilts, q)
-        pin.framesForwardKinematics(self._model, self._data, q)
-        pose = self._data.oMf[self._frame(outcome.goal.frame)]
+        frame = self._frame(outcome.goal.frame)
+        pin.forwardKinematics(self._model, self._data, q)
+        pose = pin.updateFramePlacement(self._model, self._data, frame)
         clamped = np.abs(it.stiffness - outcome.preferred_stiffness_bar) > _STIFFNESS_TOL_BAR
         if not outcome.met:
             status: Status = "timed_out" if outcome.timed_out else "unreachable"
