@@ -14,20 +14,28 @@ parent's parent). ``--source head`` clones the committed ``HEAD``; ``--source wo
 copies the tracked and untracked-but-not-ignored files as they are on disk (to measure
 uncommitted work). Prints, per run, the time to the first goal reached (the progress bar
 leaving 0/N), the time of the first-run compile notice if one was printed, and the total
-[s]. Wall-clock figures on a shared machine are noisy: repeat and
-compare medians.
+[s]; beside the wall clock, the CPU time the demo process had used when its first goal was
+reached (user + system, read from ``/proc/PID/stat`` as the line appears). Wall-clock
+figures on a shared machine are noisy (other processes take the cores): repeat, compare
+medians, and read the CPU figure, which is what the run costs on an idle machine.
 
 ``--kernels`` runs ``cascade demo --no-viz`` of the installed tree once in a child process
 with an empty temporary Numba cache, and prints every
 project kernel Numba compiled: when the compilation started, its time including the
-kernels it pulled in [s] (top-level calls only), and how many specialisations
-(signatures) it got; a kernel with several signatures compiles several times.
+kernels it pulled in [s] (top-level calls only), wall and CPU (``time.process_time``), and
+how many specialisations (signatures) it got; a kernel with several signatures compiles
+several times. It marks the kernels compiled before the first goal was reached, sums them
+by owner (the resolver, ``pneutrunk.cascade.resolver``; the module level,
+``pneutrunk.modules``), and lists every helper compiled more than once (a
+``register_jitable`` helper compiles once per caller *kind*: Numba keys it on the caller's
+flags, and a jitable caller has no CPython wrapper).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import re
 import shutil
@@ -35,6 +43,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 # tqdm draws "goals:  17%|...| 1/6 [...]": the first goal is done when the count leaves 0.
@@ -74,6 +83,17 @@ def install(repo: Path, venv: Path) -> float:
     return time.perf_counter() - t0
 
 
+def process_cpu_s(pid: int) -> float | None:
+    """User + system CPU time [s] the process ``pid`` has used so far (Linux ``/proc``)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    # Fields after the command name (which may hold spaces, inside parentheses).
+    fields = stat.rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def timed_run(command: list[str], env: dict[str, str], cwd: Path) -> dict:
     """Run ``command``, timestamp each output line; returns the figures and the lines."""
     t0 = time.perf_counter()
@@ -81,6 +101,7 @@ def timed_run(command: list[str], env: dict[str, str], cwd: Path) -> dict:
                             env=env, cwd=cwd, bufsize=0)
     lines: list[tuple[float, str]] = []
     first_goal_s = None
+    first_goal_cpu_s = None
     notice_s = None
     buf = bytearray()
     while True:
@@ -97,12 +118,14 @@ def timed_run(command: list[str], env: dict[str, str], cwd: Path) -> dict:
             match = GOAL_COUNT.search(text)
             if first_goal_s is None and match and int(match.group(1)) >= 1:
                 first_goal_s = now
+                first_goal_cpu_s = process_cpu_s(proc.pid)
             if notice_s is None and COMPILE_NOTICE.search(text):
                 notice_s = now
         else:
             buf += ch
     proc.wait()
-    return {"exit": proc.returncode, "first_goal_s": first_goal_s, "notice_s": notice_s,
+    return {"exit": proc.returncode, "first_goal_s": first_goal_s,
+            "first_goal_cpu_s": first_goal_cpu_s, "notice_s": notice_s,
             "total_s": time.perf_counter() - t0, "lines": lines}
 
 
@@ -140,49 +163,116 @@ def bench(root: Path, source: str, warm_runs: int, keep: bool) -> dict:
             shutil.rmtree(tmp, ignore_errors=True)
 
 
-def kernel_compiles() -> None:
-    """In this process: run the demo, then print the compile table (see ``--kernels``)."""
-    import gc
+#: Who owns a kernel, by module prefix (the first that matches).
+KERNEL_OWNERS = (("pneutrunk.cascade.resolver.", "resolver"), ("pneutrunk.modules.", "modules"),
+                 ("pneutrunk.", "other"))
 
+
+@dataclass(frozen=True)
+class KernelCompile:
+    """One top-level compilation (a kernel called from Python, with what it pulled in).
+
+    Attributes:
+        name: ``module.qualname`` of the kernel.
+        start_s: When it started, from the demo's start [s].
+        wall_s: Its wall-clock time [s].
+        cpu_s: Its CPU time (this process) [s].
+        before_first_goal: It started before the first goal was reached.
+    """
+
+    name: str
+    start_s: float
+    wall_s: float
+    cpu_s: float
+    before_first_goal: bool
+
+
+def owner_of(name: str) -> str:
+    """The owner label of a kernel (:data:`KERNEL_OWNERS`)."""
+    return next((label for prefix, label in KERNEL_OWNERS if name.startswith(prefix)), "numba")
+
+
+def run_demo_recording_compiles() -> tuple[list[KernelCompile], dict[str, float]]:
+    """Run the demo's goals as ``cascade demo --no-viz`` does, recording every compile.
+
+    Returns:
+        The top-level compilations, and the wall/CPU times [s] of the first goal and the
+        whole run (``first_goal_s``, ``first_goal_cpu_s``, ``total_s``, ``total_cpu_s``).
+    """
     from numba.core import event
-    from numba.core.registry import CPUDispatcher
 
-    t0 = time.perf_counter()
-    open_compiles: list[tuple[str, float]] = []
-    top_level: list[tuple[float, float, str]] = []
+    t0, c0 = time.perf_counter(), time.process_time()
+    marks: dict[str, float] = {}
+    open_compiles: list[tuple[str, float, float]] = []
+    top_level: list[KernelCompile] = []
 
     class Recorder(event.Listener):
         def on_start(self, ev: event.Event) -> None:
             func = ev.data["dispatcher"].py_func
             open_compiles.append((f"{func.__module__}.{func.__qualname__}",
-                                  time.perf_counter()))
+                                  time.perf_counter(), time.process_time()))
 
         def on_end(self, ev: event.Event) -> None:
-            name, start = open_compiles.pop()
+            name, start, cpu = open_compiles.pop()
             if not open_compiles:
-                top_level.append((start - t0, time.perf_counter() - start, name))
+                top_level.append(KernelCompile(
+                    name, start - t0, time.perf_counter() - start, time.process_time() - cpu,
+                    "first_goal_s" not in marks))
+
+    def progress(index: int, total: int, goal: object) -> None:
+        if index == 1:
+            marks["first_goal_s"] = time.perf_counter() - t0
+            marks["first_goal_cpu_s"] = time.process_time() - c0
 
     event.register("numba:compile", Recorder())
-    from pneutrunk.cascade.cli import main as cascade_main
+    from pneutrunk.cascade.config import default_config
+    from pneutrunk.cascade.demo import run_demo
+    from pneutrunk.cascade.runtime.runtime import Chain
 
-    with open(os.devnull, "w") as sink:
-        stdout, sys.stdout = sys.stdout, sink
-        try:
-            cascade_main(["demo", "--no-viz", "--json"])
-        finally:
-            sys.stdout = stdout
-    total = time.perf_counter() - t0
-    signatures = {f"{d.py_func.__module__}.{d.py_func.__qualname__}": len(d.signatures)
-                  for d in gc.get_objects() if isinstance(d, CPUDispatcher)}
-    print(f"demo {total:.1f} s, of which top-level compilation "
-          f"{sum(t[1] for t in top_level):.1f} s")
-    print("start [s]  compile [s]  kernel (top-level call)")
-    for start, took, name in top_level:
-        print(f"{start:9.2f}  {took:11.2f}  {name}")
-    print("specialisations  kernel (project kernels with more than one)")
-    for name, count in sorted(signatures.items()):
-        if count > 1 and name.startswith("pneutrunk."):
-            print(f"{count:15d}  {name}")
+    with Chain(default_config(), seed=0) as chain:
+        run_demo(chain, progress=progress)
+    marks["total_s"] = time.perf_counter() - t0
+    marks["total_cpu_s"] = time.process_time() - c0
+    return top_level, marks
+
+
+def compiled_more_than_once() -> dict[str, int]:
+    """Project functions compiled more than once in this process: name -> compilations.
+
+    Counts every signature of every dispatcher, the hidden ones Numba makes for
+    ``register_jitable`` helpers included (one per caller kind, see ``--kernels``).
+    """
+    import gc
+
+    from numba.core.registry import CPUDispatcher
+
+    counts: dict[str, int] = {}
+    for d in gc.get_objects():
+        if isinstance(d, CPUDispatcher) and d.py_func.__module__.startswith("pneutrunk."):
+            name = f"{d.py_func.__module__}.{d.py_func.__qualname__}"
+            counts[name] = counts.get(name, 0) + len(d.signatures)
+    return {name: n for name, n in sorted(counts.items()) if n > 1}
+
+
+def kernel_compiles() -> None:
+    """In this process: run the demo, then print the compile table (see ``--kernels``)."""
+    compiles, marks = run_demo_recording_compiles()
+    print(f"demo {marks['total_s']:.1f} s wall, {marks['total_cpu_s']:.1f} s CPU; first goal "
+          f"at {marks.get('first_goal_s', math.nan):.1f} s wall, "
+          f"{marks.get('first_goal_cpu_s', math.nan):.1f} s CPU")
+    print("start [s]  wall [s]  CPU [s]  before 1st goal  kernel (top-level call)")
+    for k in compiles:
+        print(f"{k.start_s:9.2f}  {k.wall_s:8.2f}  {k.cpu_s:7.2f}  "
+              f"{'yes' if k.before_first_goal else 'no':>15s}  {k.name}")
+    print("CPU [s] of compilation by owner: before the first goal / in all")
+    for _, label in KERNEL_OWNERS:
+        mine = [k for k in compiles if owner_of(k.name) == label]
+        early = sum(k.cpu_s for k in mine if k.before_first_goal)
+        print(f"  {label:9s} {early:6.2f} / {sum(k.cpu_s for k in mine):6.2f}"
+              f"  ({len(mine)} kernels)")
+    twice = compiled_more_than_once()
+    print("compiled more than once: " + (", ".join(f"{n} x{c}" for n, c in twice.items())
+                                          if twice else "none"))
 
 
 def _fmt(value: float | None) -> str:
@@ -216,16 +306,18 @@ def main() -> None:
     if args.json:
         for run in result["runs"]:
             run["lines"] = [[round(t, 3), text] for t, text in run["lines"]]
-            for key in ("first_goal_s", "notice_s", "total_s"):
+            for key in ("first_goal_s", "first_goal_cpu_s", "notice_s", "total_s"):
                 if run[key] is not None:
                     run[key] = round(run[key], 3)
         print(json.dumps(result, indent=2))
         return
     print(f"source {result['source']}, install {result['install_s']:.1f} s"
           + (f", kept in {result['tmp']}" if result["tmp"] else ""))
-    print("run          exit  first goal [s]  compile notice [s]  total [s]  cache index files")
+    print("run          exit  first goal [s]  first goal CPU [s]  compile notice [s]  "
+          "total [s]  cache index files")
     for run in result["runs"]:
         print(f"{run['label']:11s}  {run['exit']:4d}  {_fmt(run['first_goal_s']):>14s}  "
+              f"{_fmt(run['first_goal_cpu_s']):>18s}  "
               f"{_fmt(run['notice_s']):>18s}  {run['total_s']:9.2f}  "
               f"{run['cache_index_files']:17d}")
         if args.lines:

@@ -1,9 +1,10 @@
-"""First run on a machine: say that the numerical kernels are being compiled.
+"""First run on a machine: announce the kernels' compilation, compile the late ones aside.
 
 The project's Numba kernels are compiled on first use and cached on disk (``cache=True``;
 the cache lives next to the sources or in ``$NUMBA_CACHE_DIR``), so only the first run on
-a machine pays for compilation: about 15 s on this 2-core machine (15.4 s measured)
-(``benchmarks/bench_cold_start.py --kernels`` lists it kernel by kernel).
+a machine pays for compilation: about 13 s of CPU on this 2-core machine for the demo's
+first goal, two thirds of it the resolver's kernels
+(``benchmarks/bench_cold_start.py --kernels`` lists it kernel by kernel, with CPU times).
 :class:`KernelWarmup` listens to Numba's ``numba:compile`` event, which Numba raises only
 when a kernel is *not* found in its cache (a cache miss), just before it compiles. The
 first such event for a project kernel prints one line on stderr; a run whose kernels are
@@ -11,14 +12,25 @@ all cached prints nothing. The CLI's ``main`` listens around every command (``ca
 ``run``, ``resolve``, ``bench``, ``twin``, ``experiment``, ...), so whichever compiles first
 says so.
 
-Compiling in a second process (which an earlier version offered, opt-in) did not pay on
-the shared 2-core machine (first goal 1.12x later at light load): the resolver's kernels
-are most of the compile time, so the child was the critical path.
+On that first cache miss, :class:`KernelWarmup` (when asked, as the CLI does) also starts
+``python -m pneutrunk.cascade.warmup``: a helper process that compiles the late kernels
+(:func:`late_kernel_arguments`: the FFvI step, the twin's regulator and integration steps)
+into the same cache on the other core, while this process compiles the kernels it needs
+first. A run calls the late ones only once the chain, its resolver and load rule are set up
+(about 8 s of CPU later on a cold start), so by then they are in the cache and load in
+milliseconds. The helper does not take the resolver's kernels: an earlier version did, and
+its first goal came 1.12x *later*, since they are most of the compile time and the helper
+became the critical path. It compiles by signature, from arguments of the types the callers
+pass (a test checks they are the same), so it runs no other kernel and compiles nothing
+twice. ``PNEUTRUNK_BACKGROUND_COMPILE=0`` turns it off.
 """
 
 from __future__ import annotations
 
+import os
+import subprocess
 import sys
+from collections.abc import Callable
 from typing import IO
 
 from numba.core import event
@@ -27,6 +39,8 @@ from numba.core import event
 PROJECT_PACKAGE = "pneutrunk."
 #: What the first run's compilation takes on the 2-core reference machine [s].
 TYPICAL_COMPILE_S = 15
+#: Environment variable that turns the helper process off when set to ``0``.
+BACKGROUND_SWITCH = "PNEUTRUNK_BACKGROUND_COMPILE"
 
 
 def compile_notice(estimate_s: float = TYPICAL_COMPILE_S) -> str:
@@ -54,6 +68,50 @@ class _FirstProjectCompile(event.Listener):
         pass
 
 
+def late_kernel_arguments() -> tuple[tuple[Callable, tuple], ...]:
+    """Each late kernel with arguments of the types its callers pass.
+
+    Built from the same record types and constructors as the callers
+    (:class:`~pneutrunk.modules.control.ffvi.FFvIController`,
+    :class:`~pneutrunk.modules.physics.dynamics.ChainDynamics`), without running any kernel.
+    """
+    import numpy as np
+
+    from pneutrunk.modules.control.ffvi_step import (
+        CONFIG_DTYPE,
+        STATE_DTYPE,
+        ffvi_step,
+        output_arrays,
+    )
+    from pneutrunk.modules.kinematics import GEOMETRY_DTYPE
+    from pneutrunk.modules.physics.forces import REGULATOR_DTYPE, integrate, regulator_step
+
+    tilt_deg = (0.0, 0.0)
+    step = (0.01, 0.0, 0.0)  # (dt_s, gain, drop_bar)
+    ffvi = (tilt_deg, tilt_deg, step, np.zeros((3, 6)), np.zeros(1, GEOMETRY_DTYPE),
+            np.zeros(1, CONFIG_DTYPE), np.zeros(1, STATE_DTYPE), output_arrays())
+    regulator = (np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(1, REGULATOR_DTYPE))
+    motion = (np.zeros(2), np.zeros(2), np.zeros(2), 1e-3)  # q, v, a, dt_s
+    return ((ffvi_step, ffvi), (regulator_step, regulator), (integrate, motion))
+
+
+def compile_late_kernels() -> None:
+    """Compile (or load from the cache) the late kernels for their callers' types."""
+    from numba import typeof
+
+    for kernel, arguments in late_kernel_arguments():
+        kernel.compile(tuple(typeof(a) for a in arguments))
+
+
+def start_background_compile() -> subprocess.Popen | None:
+    """Start the helper process (``None`` when :data:`BACKGROUND_SWITCH` is ``0``)."""
+    if os.environ.get(BACKGROUND_SWITCH, "1") == "0":
+        return None
+    return subprocess.Popen([sys.executable, "-m", "pneutrunk.cascade.warmup"],
+                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+
+
 class KernelWarmup:
     """Announce a first-run compilation of the project's kernels.
 
@@ -62,12 +120,19 @@ class KernelWarmup:
     Args:
         stream: Where the notice goes (stderr: it must not mix with ``--json`` stdout).
         command_name: Prefix of the notice (e.g. ``cascade demo``).
+        background: On the first cache miss, also start the helper process that compiles
+            the late kernels (see the module docs); :meth:`stop` ends it if it still
+            runs.
     """
 
-    def __init__(self, stream: IO[str] | None = None, command_name: str = "cascade") -> None:
+    def __init__(self, stream: IO[str] | None = None, command_name: str = "cascade",
+                 background: bool = False) -> None:
         self.stream = stream if stream is not None else sys.stderr
         self.command_name = command_name
+        self.background = background
         self.compiled_here = False
+        #: The helper process, once started.
+        self.helper: subprocess.Popen | None = None
         self._listener = _FirstProjectCompile(self._first_compile)
         self._listening = False
 
@@ -78,10 +143,17 @@ class KernelWarmup:
         return self
 
     def stop(self) -> None:
-        """Stop listening (twice is harmless)."""
+        """Stop listening, and end the helper if it still runs (twice is harmless).
+
+        A helper ended early leaves nothing broken: Numba writes each cache entry whole
+        (a new file moved into place), and what it did not write compiles on next use.
+        """
         if self._listening:
             event.unregister("numba:compile", self._listener)
             self._listening = False
+        if self.helper is not None and self.helper.poll() is None:
+            self.helper.terminate()
+            self.helper.wait()
 
     def __enter__(self) -> KernelWarmup:
         return self.start()
@@ -90,6 +162,12 @@ class KernelWarmup:
         self.stop()
 
     def _first_compile(self) -> None:
-        """Print the notice (this runs inside Numba's compile call)."""
+        """Print the notice, start the helper (this runs inside Numba's compile call)."""
         self.compiled_here = True
         print(f"{self.command_name}: {compile_notice()}", file=self.stream, flush=True)
+        if self.background:
+            self.helper = start_background_compile()
+
+
+if __name__ == "__main__":
+    compile_late_kernels()

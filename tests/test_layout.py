@@ -5,7 +5,9 @@
 - the public facade gives what the README and the examples use;
 - no non-test function takes more than 8 parameters;
 - no code reads a ``_``-prefixed attribute of another object (third-party libraries' private
-  API, or another class's internals).
+  API, or another class's internals);
+- nothing in the repository, the tests included, touches a private name of numpy, scipy,
+  osqp or pinocchio.
 """
 
 from __future__ import annotations
@@ -134,3 +136,79 @@ def test_no_private_attribute_of_another_object_is_used():
                   and isinstance(node.args[1].value, str) and _is_private(node.args[1].value)):
                 found.append(f"{where} {ast.unparse(node)}")
     assert not found, "private attributes used from outside their class:\n" + "\n".join(found)
+
+
+#: Libraries whose private API nothing in the repository may use, the tests included.
+GUARDED_LIBRARIES = ("numpy", "scipy", "osqp", "pinocchio")
+
+
+def _library_aliases(tree: ast.AST) -> set[str]:
+    """Names bound to a guarded library or to something imported from one."""
+    aliases = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                if alias.name.split(".")[0] in GUARDED_LIBRARIES:
+                    aliases.add(alias.asname or alias.name.split(".")[0])
+        elif (isinstance(node, ast.ImportFrom) and node.module
+              and node.module.split(".")[0] in GUARDED_LIBRARIES):
+            aliases.update(alias.asname or alias.name for alias in node.names)
+    return aliases
+
+
+def _root_name(node: ast.AST) -> str | None:
+    """The name an attribute chain (``a.b().c[0].d``) starts from."""
+    while isinstance(node, ast.Attribute | ast.Call | ast.Subscript):
+        node = node.func if isinstance(node, ast.Call) else node.value
+    return node.id if isinstance(node, ast.Name) else None
+
+
+def _private_library_uses(path: Path) -> list[str]:
+    tree = ast.parse(path.read_text(), filename=str(path))
+    aliases = _library_aliases(tree)
+    found = []
+    for node in ast.walk(tree):
+        where = f"{path.relative_to(ROOT)}:{getattr(node, 'lineno', '?')}"
+        modules = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                   else [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+        for module in modules:
+            parts = module.split(".")
+            if parts[0] in GUARDED_LIBRARIES and any(_is_private(p) for p in parts):
+                found.append(f"{where} import of {module}")
+        if isinstance(node, ast.ImportFrom) and (node.module or "").split(".")[0] in \
+                GUARDED_LIBRARIES:
+            found += [f"{where} from {node.module} import {a.name}" for a in node.names
+                      if _is_private(a.name)]
+        if (isinstance(node, ast.Attribute) and _is_private(node.attr)
+                and _root_name(node.value) in aliases):
+            found.append(f"{where} {ast.unparse(node)}")
+        if (isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
+                and node.func.id in ("getattr", "hasattr", "setattr") and len(node.args) > 1
+                and _root_name(node.args[0]) in aliases and isinstance(node.args[1], ast.Constant)
+                and isinstance(node.args[1].value, str) and _is_private(node.args[1].value)):
+            found.append(f"{where} {ast.unparse(node)}")
+    return found
+
+
+def test_no_private_name_of_numpy_scipy_osqp_or_pinocchio_anywhere():
+    files = _source_files() + sorted((ROOT / "tests").rglob("*.py"))
+    found = [use for path in files for use in _private_library_uses(path)]
+    assert not found, "private names of " + ", ".join(GUARDED_LIBRARIES) + " used:\n" + \
+        "\n".join(found)
+
+
+@pytest.mark.parametrize("snippet", [
+    "import numpy as np\nnp.linalg._umath_linalg.solve1(a, b)",
+    "from numpy.linalg import _umath_linalg",
+    "import numpy.linalg._umath_linalg",
+    "import osqp\nosqp.OSQP()._solver",
+    "import pinocchio as pin\ngetattr(pin, '_hidden')",
+    "from scipy import sparse as sp\nsp.csc_matrix(a)._shape",
+])
+def test_the_private_name_check_finds_what_it_must(tmp_path, snippet):
+    path = ROOT / "tests" / f"_probe_{abs(hash(snippet))}.py"
+    try:
+        path.write_text(snippet + "\n")
+        assert _private_library_uses(path)
+    finally:
+        path.unlink(missing_ok=True)

@@ -162,7 +162,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         # Every command that compiles kernels on a first run says so while it does.
-        with KernelWarmup(command_name=f"cascade {args.command}"):
+        with KernelWarmup(command_name=f"cascade {args.command}", background=True):
             return int(args.func(args) or EXIT_OK)
     except (CascadeError, ModuleError, PlannerError) as exc:
         print(f"cascade {args.command}: error: {exc}", file=sys.stderr)

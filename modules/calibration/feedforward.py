@@ -97,7 +97,10 @@ def coefficient_slope(model, b, j, s):  # pragma: no cover - compiled
     return acc / model.p_agr_half_span_bar
 
 
-@register_jitable
+# A dispatcher, not ``register_jitable``: Numba keys a jitable's compiled copy on the caller's
+# flags too, and a jitable caller compiles without a CPython wrapper, so the helpers above
+# would compile a second time for this caller (a cold start paid 0.3-0.5 s for it).
+@njit(cache=True)
 def model_pressure(model, b, p_agr_bar, ax, ay):  # pragma: no cover - compiled
     """Eq. 10 pressure of bellows ``b`` [bar] at ``P_agr`` [bar] and tilts [deg]."""
     s = normalised_level(model, p_agr_bar)

@@ -1,11 +1,16 @@
-"""The first-run compile notice."""
+"""The first-run compile notice, and the helper process that compiles the late kernels."""
 
 from __future__ import annotations
 
 import io
+import json
+import os
+import subprocess
+import sys
 
 import numba
 import numpy as np
+import pytest
 
 from pneutrunk.cascade import warmup
 from pneutrunk.cascade.warmup import KernelWarmup, compile_notice
@@ -65,6 +70,7 @@ def test_every_cli_command_announces_a_first_run_compile(monkeypatch, capsys) ->
     from pneutrunk.cascade import cli
 
     monkeypatch.setattr(warmup, "PROJECT_PACKAGE", __name__)
+    monkeypatch.setenv(warmup.BACKGROUND_SWITCH, "0")  # no helper for a test kernel
     kernel = _fresh_kernel()
     parser = cli.build_parser()
     # `cascade fk` runs a kernel that is not in Numba's cache (a first run).
@@ -72,3 +78,75 @@ def test_every_cli_command_announces_a_first_run_compile(monkeypatch, capsys) ->
     monkeypatch.setattr(cli, "build_parser", lambda: parser)
     assert cli.main(["fk", "default", "--tilts-deg", "0", "0"]) == 0
     assert capsys.readouterr().err == f"cascade fk: {compile_notice()}\n"
+
+
+def test_the_late_kernels_are_compiled_for_the_types_their_callers_pass() -> None:
+    """What the helper compiles is what the FFvI controller and the twin then call."""
+    from pneutrunk.modules.calibration.feedforward import load_default_model
+    from pneutrunk.modules.control import FFvIController
+    from pneutrunk.modules.physics.dynamics import ChainDynamics
+    from pneutrunk.modules.physics.multibody import ChainModel
+    from pneutrunk.modules.profile.parameters import PNEUTRUNK
+
+    warmup.compile_late_kernels()
+    controller = FFvIController(load_default_model("pneutrunk"), PNEUTRUNK, 9.0)
+    out = controller.update(np.array([2.0, 1.0]), np.array([0.5, 0.0]), 0.01)
+    twin = ChainDynamics(ChainModel([PNEUTRUNK, PNEUTRUNK]))
+    twin.set_setpoints(np.full((2, 3), 2.0))
+    twin.step(5)
+    assert np.all(np.isfinite(out.pressures_bar)) and np.all(np.isfinite(twin.q))
+    for kernel, _ in warmup.late_kernel_arguments():
+        assert len(kernel.signatures) == 1, (kernel.py_func.__name__, kernel.signatures)
+
+
+_LOADS_WITHOUT_COMPILING = """
+import json
+from numba.core import event
+from pneutrunk.cascade import warmup
+
+compiled = []
+
+class Recorder(event.Listener):
+    def on_start(self, ev):
+        compiled.append(ev.data["dispatcher"].py_func.__name__)
+
+    def on_end(self, ev):
+        pass
+
+event.register("numba:compile", Recorder())
+warmup.compile_late_kernels()
+print(json.dumps(compiled))
+"""
+
+
+def test_the_helper_fills_the_cache_with_the_late_kernels(tmp_path) -> None:
+    """After the helper ran on an empty cache, a new process loads them, compiling nothing."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    subprocess.run([sys.executable, "-m", "pneutrunk.cascade.warmup"], env=env, check=True,
+                   timeout=600)
+    assert list(tmp_path.rglob("*.nbi")), "the helper wrote no cache index"
+    done = subprocess.run([sys.executable, "-c", _LOADS_WITHOUT_COMPILING], env=env,
+                          check=True, timeout=600, capture_output=True, text=True)
+    assert json.loads(done.stdout.strip().splitlines()[-1]) == []
+
+
+def test_the_helper_starts_on_the_first_cache_miss_and_ends_at_stop(monkeypatch) -> None:
+    monkeypatch.setattr(warmup, "PROJECT_PACKAGE", __name__)
+    monkeypatch.delenv(warmup.BACKGROUND_SWITCH, raising=False)
+    with KernelWarmup(stream=io.StringIO(), background=True) as w:
+        assert w.helper is None  # nothing compiled yet
+        _fresh_kernel()(1.0)
+        assert w.helper is not None
+    assert w.helper.poll() is not None  # ended (or done) when the warmup stopped
+
+
+@pytest.mark.parametrize("background, switch", [(False, None), (True, "0")])
+def test_no_helper_when_not_asked_or_switched_off(monkeypatch, background, switch) -> None:
+    monkeypatch.setattr(warmup, "PROJECT_PACKAGE", __name__)
+    if switch is None:
+        monkeypatch.delenv(warmup.BACKGROUND_SWITCH, raising=False)
+    else:
+        monkeypatch.setenv(warmup.BACKGROUND_SWITCH, switch)
+    with KernelWarmup(stream=io.StringIO(), background=background) as w:
+        _fresh_kernel()(1.0)
+    assert w.compiled_here and w.helper is None
