@@ -27,7 +27,7 @@ with ``cascade experiment``):
   open-loop data on scenarios the experiments never evaluate
   (:mod:`pneutrunk.modules.experiments.tuning`, ``cascade experiment tune``): the median of
   first-order fits of the feed-forward-only step responses of three tuning plants (seeds
-  1000-1002) at 5 and 11 bar, random steps; session 4: 0.195 s, fits 0.07-0.28 s, shipped
+  1000-1002) at 5 and 11 bar, random steps; session 4: 0.192 s, fits 0.07-0.28 s, shipped
   as 0.19 s. The session before had 0.18 s, picked between two acceptance thresholds of
   the evaluated experiments; that is no longer how it is set. The trade-off remains: the
   integrator leaves the lag of the expected response uncorrected when tracking (sine

@@ -12,11 +12,11 @@ open-loop data, the feed-forward alone (no integral), as one would on a bench:
 - on steps between random tilts (seeded, :data:`TUNING_STEP_SEED`), none of them the
   experiments' (-8, 10) <-> (8, -10), (0, 0) -> (2, -2) or (0, 0) -> (3, -3) deg.
 
-Each axis' response is normalised by its own final value (the feed-forward alone leaves a
-residual, which is the integrator's job, not the lag's) and fitted with ``1 - exp(-t/tau)``
-by least squares (:func:`scipy.optimize.least_squares`); ``tau`` is the median over all
-fits. No acceptance threshold enters: the figure is what the fits say. ``cascade experiment
-tune`` runs it and says whether the shipped default agrees (the median rounded to 0.01 s).
+Each axis' response is fitted with ``A (1 - exp(-t/tau))``, its own end value ``A`` free
+(the feed-forward alone leaves a residual, which is the integrator's job, not the lag's), by
+least squares (:func:`scipy.optimize.least_squares`); ``tau`` is the median over all fits.
+No acceptance threshold enters: the figure is what the fits say. ``cascade experiment tune``
+runs it and says whether the shipped default agrees (the median rounded to 0.01 s).
 """
 
 from __future__ import annotations
@@ -80,19 +80,20 @@ def tuning_steps(count: int = TUNING_STEPS, seed: int = TUNING_STEP_SEED
 
 
 def fit_time_constant_s(time_s: np.ndarray, response: np.ndarray, start: float) -> float:
-    """``tau`` of ``1 - exp(-t/tau)`` fitted to a step response normalised by its end [s].
+    """``tau`` of ``start + A (1 - exp(-t/tau))`` fitted to a step response [s].
 
-    The end value is the mean of the last half second of the record.
+    The end value ``A`` is fitted too (started at the mean of the record's last half
+    second), so a record that stops before the response has settled is not read as a
+    faster one.
     """
     t = np.asarray(time_s, float) - float(time_s[0])
     y = np.asarray(response, float)
-    final = float(np.mean(y[t >= t[-1] - 0.5]))
-    progress = (y - start) / (final - start)
+    final = float(np.mean(y[t >= t[-1] - 0.5])) - start
 
-    def residual(log_tau: np.ndarray) -> np.ndarray:
-        return progress - (1.0 - np.exp(-t / math.exp(log_tau[0])))
+    def residual(x: np.ndarray) -> np.ndarray:
+        return (y - start) / final - x[1] * (1.0 - np.exp(-t / math.exp(x[0])))
 
-    fit = least_squares(residual, x0=[math.log(0.2)])
+    fit = least_squares(residual, x0=[math.log(0.2), 1.0])
     return float(math.exp(fit.x[0]))
 
 
