@@ -142,7 +142,7 @@ def run_path(args: argparse.Namespace, config) -> int:  # noqa: ANN001 - a Chain
     viewer = None
     if args.viz or args.record is not None:
         viewer = open_viewer(build_chain(config).model, args.viz, args.record, args.json)
-    if not (math.isfinite(args.lead_s) and 0.0 <= args.lead_s <= 2.0):
+    if args.lead_s is not None and not (math.isfinite(args.lead_s) and 0.0 <= args.lead_s <= 2.0):
         raise InvalidInputError("--lead-s", "must be a number of seconds in [0, 2]")
     chain = Chain(config, log_path=args.log, viewer=viewer, realtime=args.viz,
                   options=RuntimeOptions(reference_lead_s=args.lead_s))
@@ -170,7 +170,7 @@ def run_path(args: argparse.Namespace, config) -> int:  # noqa: ANN001 - a Chain
                                settle_timeout_s=args.timeout_s)
         if args.record is not None:
             viewer.save_html(args.record)
-    result = {"status": outcome.status, "path": spec.name, "lead_s": args.lead_s,
+    result = {"status": outcome.status, "path": spec.name, "lead_s": chain.reference_lead.lead_s,
               "duration_s": round(outcome.duration_s, 4),
               "tracking_rms_mm": round(outcome.tracking_rms_mm, 4),
               "tracking_max_mm": round(outcome.tracking_max_mm, 4),

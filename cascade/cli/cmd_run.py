@@ -39,10 +39,11 @@ def register(subparsers: Subcommands) -> None:
                         help="follow this planned path instead of one --pose goal: it is "
                              "checked first and refused (exit 1, nothing sent) when a sample "
                              "is out of reach")
-    parser.add_argument("--lead-s", type=float, default=0.0, metavar="SECONDS",
+    parser.add_argument("--lead-s", type=float, default=None, metavar="SECONDS",
                         help="with --path: resolve the reference this far ahead of the chain "
-                             "time, to make up for the closed loop's lag (identify it on "
-                             "another path: examples/paths/track.py) [s]")
+                             "time, to make up for the closed loop's lag [s]; without it, "
+                             "the lag the modules' controllers and nominal profiles declare "
+                             "(0 for none)")
     parser.add_argument("--timeout-s", type=float, default=15.0,
                         help="settling time allowed [s]")
     parser.add_argument("--viz", action="store_true", help="show the run in MeshCat")

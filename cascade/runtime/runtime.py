@@ -80,6 +80,11 @@ from pneutrunk.cascade.runtime.load_compensation import (
     integral_gain_scale,
     stability_stiffness_bar,
 )
+from pneutrunk.cascade.runtime.reference_lead import (
+    ReferenceLead,
+    module_lags_s,
+    reference_lead,
+)
 from pneutrunk.cascade.runtime.run_log import RunLogWriter
 from pneutrunk.cascade.runtime.task_resolver import TaskRequest, TaskResolver
 from pneutrunk.modules.control.ffvi import FFvIConfig, FFvIController
@@ -107,6 +112,11 @@ DEFAULT_PATH_PLANNER = "pneutrunk.planners.path:MinimumJerkPath"
 MINIMUM_JERK_PEAK_ACCELERATION = 10.0 / math.sqrt(3.0)
 #: A followed reference must start this close to the chain's reference tip position [mm].
 FOLLOW_START_TOLERANCE_MM = 1.0
+#: Goals commanded at most this many task periods apart form a stream (:meth:`Chain.command_pose`).
+STREAM_GAP_TASK_PERIODS = 1.5
+#: A stream is steady while its velocity changes by at most this fraction between goals [1];
+#: a jump, a start from rest or a stop is not extrapolated.
+STREAM_STEADY_CHANGE = 0.5
 
 
 class ChainRuntimeError(CascadeError):
@@ -161,9 +171,11 @@ class RuntimeOptions:
             sets the shortest minimum-jerk move to a goal (peak acceleration
             ``10 / sqrt(3) * change / duration^2``). The default is the bellows' own limit: a
             full 20 deg swing in the 0.4 s rise time of a 0 -> 5 bar step (DESIGN 3.2).
-        reference_lead_s: Resolve a timed reference this much ahead of the chain time [s],
-            on top of the one task period every tick looks ahead (the targets of a tick hold
-            until the next one). 0: none.
+        reference_lead_s: Resolve a motion's reference this much ahead of the chain time
+            [s], on top of the one task period every tick looks ahead (the targets of a tick
+            hold until the next one), and extrapolate a stream of goals as far. ``None``
+            (default): the lag the modules' controllers and nominal profiles declare
+            (:mod:`pneutrunk.cascade.runtime.reference_lead`); 0: none.
         stiffness_ramp_s: Duration of a stiffness change requested by a goal [s].
         load_compensation: Add the load feed-forward and the sway damping of
             :mod:`pneutrunk.cascade.runtime.load_compensation`.
@@ -184,7 +196,7 @@ class RuntimeOptions:
     path_planner: PathPlanner | str = field(default=DEFAULT_PATH_PLANNER)
     tilt_speed_deg_s: float = 15.0
     tilt_acceleration_deg_s2: float = 720.0
-    reference_lead_s: float = 0.0
+    reference_lead_s: float | None = None
     stiffness_ramp_s: float = 1.5
     load_compensation: bool = True
     sway_damping_ratio: float = 1.5
@@ -400,8 +412,14 @@ class Chain:
         self.tilt_acceleration_deg_s2 = float(options.tilt_acceleration_deg_s2)
         #: How far ahead of the chain time a task tick evaluates the reference [s]: the
         #: targets of a tick hold until the next, so they are the reference's at that tick.
+        #: The lead and the modules' lags it comes from (``RuntimeOptions.reference_lead_s``).
+        self.reference_lead: ReferenceLead = (
+            self._declared_lead(start_stiffness) if options.reference_lead_s is None
+            else ReferenceLead(np.zeros(n), float(options.reference_lead_s)))
         self.reference_ahead_s = (self.task_every * self.control_period_s
-                                  + float(options.reference_lead_s))
+                                  + self.reference_lead.lead_s)
+        #: The last goal commanded, to tell a stream of goals (:meth:`command_pose`).
+        self._last_command: _Command | None = None
         self.log = (RunLogWriter(log_path, n, {
             "config": config.name, "task_rate_hz": rates.task_rate_hz,
             "control_rate_hz": rates.control_rate_hz, "physics_rate_hz": rates.physics_rate_hz})
@@ -524,6 +542,12 @@ class Chain:
         sent at the task rate whose tilt change the limits allow within one task period are
         each reached at the next tick (a planned path is followed with :meth:`follow`).
 
+        A stream of goals (each within about one task period of the last, moving at a
+        steady velocity) is extrapolated by the chain's lead (:attr:`reference_lead`): the
+        path goes to the goal's position plus the lead times the stream's velocity, so the
+        chain, which lags by that much, is where the goal is when it gets there. The
+        orientation or pointing axis is not extrapolated.
+
         Args:
             goal: Position, pose or axis goal of the tool frame.
             motion_time_s: Duration of the path [s] (``None``: from the tilt speed).
@@ -541,9 +565,44 @@ class Chain:
                                 math.sqrt(MINIMUM_JERK_PEAK_ACCELERATION * largest
                                           / self.tilt_acceleration_deg_s2))
         start = self.built.model.tip_pose(self.reference_tilts_rad)
-        self._motion = (self.path_planner(start, goal, float(motion_time_s)), self.time_s)
+        target = self._extrapolated(goal)
+        self._motion = (self.path_planner(start, target, float(motion_time_s)), self.time_s)
         self.last_result = result
         return result
+
+    def _extrapolated(self, goal: Goal) -> Goal:
+        """``goal`` moved ahead along a steady stream of goals by the lead (else itself)."""
+        position = np.asarray(goal.position_m, dtype=float)
+        previous = self._last_command
+        velocity = None
+        if previous is not None:
+            dt = self.time_s - previous.time_s
+            if 0.0 < dt <= STREAM_GAP_TASK_PERIODS * self.task_every * self.control_period_s:
+                velocity = (position - previous.position_m) / dt
+        self._last_command = _Command(self.time_s, position, velocity)
+        lead = self.reference_lead.lead_s
+        if velocity is None or previous.velocity_m_s is None or lead <= 0.0:
+            return goal
+        change = float(np.linalg.norm(velocity - previous.velocity_m_s))
+        if change > STREAM_STEADY_CHANGE * float(np.linalg.norm(velocity)):
+            return goal     # a jump, a start or a stop: not a steady stream
+        return dataclasses.replace(goal, position_m=tuple((position + lead * velocity).tolist()))
+
+    def _declared_lead(self, stiffness_bar: np.ndarray) -> ReferenceLead:
+        """The lead the controllers and the nominal chain declare, at home (DESIGN 3.3a)."""
+        n = self.module_count
+        damping, stiffness = np.zeros(n), np.full(n, np.inf)
+        if self.load_compensation is not None:
+            home = np.zeros((n, 2))
+            ff = np.array([c.feedforward.base_pressures_bar(np.zeros(2), float(s))
+                           for c, s in zip(self.controllers, stiffness_bar, strict=True)])
+            ff = ff + self.load_compensation.offsets_bar(home, ff)   # also sizes the damping
+            stiffness, _ = self.load_compensation.tilt_stiffness(home, ff)
+            damping = self.load_compensation.damping_nm_s_per_rad
+        lags = module_lags_s(self.built.profiles,
+                             [c.config.response_time_s for c in self.controllers], damping,
+                             stiffness, self.control_period_s)
+        return reference_lead(lags, self.task_every * self.control_period_s)
 
     def _solve_goal(self, goal: Goal):
         """The resolver's result of ``goal`` from the current references.
@@ -933,6 +992,15 @@ class Chain:
         return TimingStats(int(t.size), period_ms, float(np.median(t)),
                            float(np.percentile(t, 99)), float(t.max()),
                            int(np.sum(t > period_ms)), self._task_cycles, late, timed_out)
+
+
+@dataclass(frozen=True)
+class _Command:
+    """A goal :meth:`Chain.command_pose` got: when, where, and the stream's velocity then."""
+
+    time_s: float
+    position_m: np.ndarray
+    velocity_m_s: np.ndarray | None
 
 
 @dataclass(frozen=True)

@@ -2,9 +2,11 @@
 
 For each chain (the default 3 modules, and 6), on the 40 mm square at 20 mm/s and the 30 mm
 circle at 10 mm/s: the tip's distance to the timed reference, RMS and max over every control
-cycle, (a) as the runtime follows it by default and (b) with the reference lead identified on
-another path (``training_triangle.yaml``: the tip's lag behind the reference there); and the
-circle streamed to ``command_pose`` at the task rate (50 Hz) against ``follow()``.
+cycle, (a) as the runtime follows it by default (resolved ahead by the lag the controllers
+and the nominal profiles declare, ``Chain.reference_lead``) and (b) with no lead; and the
+circle streamed to ``command_pose`` at the task rate (50 Hz) against ``follow()``. The
+training path (``training_triangle.yaml``, on which the lead's mechanism was chosen) is
+reported beside them with ``--training``.
 
 The twin runs a plant drawn from the profiles with ``--plant-seed`` (DESIGN 3.3a: the
 controller side keeps the nominal profile and the calibrated model; ``-1``: the nominal twin).
@@ -19,7 +21,7 @@ import json
 from pathlib import Path
 
 from pneutrunk.cascade.config import ChainConfig
-from pneutrunk.cascade.runtime.runtime import Chain, RuntimeOptions
+from pneutrunk.cascade.runtime.runtime import Chain, FollowOutcome, RuntimeOptions
 from pneutrunk.planners.path_file import load_path
 from pneutrunk.planners.plan import plan
 from pneutrunk.planners.tracking import stream, tracking_lag_s
@@ -27,6 +29,8 @@ from pneutrunk.planners.tracking import stream, tracking_lag_s
 HERE = Path(__file__).resolve().parent
 EVALUATED = ("square_40mm.yaml", "circle_30mm.yaml")
 TRAINING = "training_triangle.yaml"
+#: ``reference_lead_s`` that means the runtime's default: the lead the modules declare.
+DECLARED = None
 
 
 def _planned(chain: Chain, spec):  # noqa: ANN001, ANN202
@@ -44,20 +48,20 @@ def _planned(chain: Chain, spec):  # noqa: ANN001, ANN202
     return again
 
 
-def _options(plant_seed: int, lead_s: float = 0.0) -> RuntimeOptions:
+def _options(plant_seed: int, lead_s: float | None = DECLARED) -> RuntimeOptions:
     return RuntimeOptions(reference_lead_s=lead_s,
                           plant_seed=None if plant_seed < 0 else plant_seed)
 
 
 def follow(modules: int, name: str, plant_seed: int,
-           lead_s: float = 0.0):  # noqa: ANN201 - a FollowOutcome
-    """Follow one example path on a fresh twin chain."""
+           lead_s: float | None = DECLARED) -> tuple[FollowOutcome, float]:
+    """Follow one example path on a fresh twin chain; the outcome and the lead used [s]."""
     options = _options(plant_seed, lead_s)
     with Chain(ChainConfig(name=f"chain_{modules}", module_count=modules),
                options=options) as chain:
         chain.home()
         planned = _planned(chain, load_path(HERE / name))
-        return chain.follow(planned.reference)
+        return chain.follow(planned.reference), chain.reference_lead.lead_s
 
 
 def streamed(modules: int, name: str, plant_seed: int) -> tuple[float, float]:
@@ -69,32 +73,38 @@ def streamed(modules: int, name: str, plant_seed: int) -> tuple[float, float]:
         return stream(chain, planned.reference)
 
 
+def _row(modules: int, name: str, seed: int) -> dict:
+    led, lead = follow(modules, name, seed)
+    plain, _ = follow(modules, name, seed, 0.0)
+    row = {"modules": modules, "path": name, "plant_seed": seed, "lead_s": round(lead, 3),
+           "rms_mm": round(led.tracking_rms_mm, 3), "max_mm": round(led.tracking_max_mm, 3),
+           "lag_s": round(tracking_lag_s(led), 3),
+           "rms_no_lead_mm": round(plain.tracking_rms_mm, 3),
+           "max_no_lead_mm": round(plain.tracking_max_mm, 3),
+           "peak_tip_speed_mm_s": round(led.peak_tip_speed_mm_s, 2), "status": led.status}
+    if name.startswith("circle"):
+        rms, worst = streamed(modules, name, seed)
+        row.update(stream_rms_mm=round(rms, 3), stream_max_mm=round(worst, 3),
+                   stream_over_follow=round(rms / led.tracking_rms_mm, 3))
+    return row
+
+
 def main() -> None:
     """Measure and print the figures."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--modules", type=int, nargs="+", default=[3, 6])
     parser.add_argument("--plant-seed", type=int, default=1)
+    parser.add_argument("--training", action="store_true",
+                        help="also the training path the lead's mechanism was chosen on")
     args = parser.parse_args()
-    seed = args.plant_seed
+    names = ((TRAINING,) if args.training else ()) + EVALUATED
     rows = []
     for n in args.modules:
-        lead = tracking_lag_s(follow(n, TRAINING, seed))
-        for name in EVALUATED:
-            plain, led = follow(n, name, seed), follow(n, name, seed, lead)
-            row = {"modules": n, "path": name, "plant_seed": seed, "lead_s": round(lead, 3),
-                   "rms_mm": round(plain.tracking_rms_mm, 3),
-                   "max_mm": round(plain.tracking_max_mm, 3),
-                   "rms_lead_mm": round(led.tracking_rms_mm, 3),
-                   "max_lead_mm": round(led.tracking_max_mm, 3),
-                   "peak_tip_speed_mm_s": round(plain.peak_tip_speed_mm_s, 2)}
-            if name.startswith("circle"):
-                rms, worst = streamed(n, name, seed)
-                row.update(stream_rms_mm=round(rms, 3), stream_max_mm=round(worst, 3),
-                           stream_over_follow=round(rms / plain.tracking_rms_mm, 3))
-            rows.append(row)
+        for name in names:
+            rows.append(_row(n, name, args.plant_seed))
             if not args.json:
-                print(row, flush=True)
+                print(rows[-1], flush=True)
     if args.json:
         print(json.dumps(rows, indent=2))
 

@@ -9,7 +9,7 @@ import pytest
 
 from pneutrunk.cascade.config import ChainConfig
 from pneutrunk.cascade.goals import PositionGoal
-from pneutrunk.cascade.runtime.runtime import Chain, ChainRuntimeError
+from pneutrunk.cascade.runtime.runtime import Chain, ChainRuntimeError, RuntimeOptions
 from pneutrunk.planners.path_file import load_path
 from pneutrunk.planners.plan import Plan, plan
 from pneutrunk.planners.tracking import stream, tracking_lag_s
@@ -49,9 +49,23 @@ def test_follow_tracks_the_circle_and_ends_on_it(followed) -> None:
     assert 0.0 <= outcome.pressure_range_bar[0] and outcome.pressure_range_bar[1] <= 5.0
 
 
-def test_the_tip_lags_the_reference_by_a_positive_fraction_of_a_second(followed) -> None:
+def test_follow_meets_the_tracking_targets_on_the_circle(followed) -> None:
     _, outcome = followed
-    assert 0.02 < tracking_lag_s(outcome) < 1.0
+    assert outcome.tracking_rms_mm <= 2.0 and outcome.tracking_max_mm <= 5.0
+
+
+def test_without_a_lead_the_tip_lags_by_about_the_declared_lead(followed) -> None:
+    _, led = followed
+    with Chain(ChainConfig(name="c3", module_count=3),
+               options=RuntimeOptions(reference_lead_s=0.0)) as chain:
+        chain.home()
+        plain = chain.follow(_at_start(chain).reference)
+    with Chain(ChainConfig(name="c3", module_count=3)) as chain:
+        declared = chain.reference_lead.lead_s
+    # One task period of rounding plus the estimator's 5 ms step.
+    assert abs(tracking_lag_s(plain) - declared) <= 0.05
+    assert abs(tracking_lag_s(led)) < abs(tracking_lag_s(plain)) / 3
+    assert led.tracking_rms_mm < plain.tracking_rms_mm / 2
 
 
 def test_streaming_poses_at_the_task_rate_tracks_like_follow(followed) -> None:

@@ -1,0 +1,91 @@
+"""How far ahead of the chain time the run loop resolves a motion: the modules' declared lag.
+
+A module follows a moving tilt reference late, and the tip of a chain with it. The delay is
+known on the controller side (DESIGN 3.3a: from what the controllers and the nominal
+profiles declare, never from the plant):
+
+- the run loop's I/O model: a command reaches the regulators one control cycle later
+  (:mod:`pneutrunk.modules.hardware.output_latch`), plus the regulator's declared dead time;
+- the response the module's FFvI controller expects its feed-forward to give, a first-order
+  lag of ``FFvIConfig.response_time_s``: its integrator works against that expected
+  response, so the lag is by design left uncorrected while tracking (the controller's
+  docstring, "sine lag = tau");
+- where the module's own response is slower than that and its integrator too weak to make
+  up the difference (the loaded base of a long chain: its integral gain is scaled by
+  ``sqrt(I_alone / I_k)``), the lag of the feed-forward alone: the regulators' (the mean of
+  the fill and exhaust time constants: a tilt fills one side and exhausts the other) plus
+  the joint's mechanical lag ``c / k`` (sway and joint damping over the tilt stiffness the
+  gravity gradient leaves), the ramp lag of a damped spring.
+
+The chain's lead is the largest module's, in whole task periods (the targets of a task
+tick hold for one period, and the planned references store their goals on that grid, so a
+tick only looks its goal up). The tip's lag is dominated by the base modules: they move the
+longest lever. A per-module lead (each module's tilt from its own time) was tried and is no
+better on the training path (``examples/paths/training_triangle.yaml``): the modules'
+lags are coupled through the chain's dynamics.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from pneutrunk.modules.profile.parameters import ModuleProfile
+
+
+@dataclass(frozen=True)
+class ReferenceLead:
+    """The lead of a chain and where it comes from.
+
+    Attributes:
+        module_lag_s: ``(N,)`` each module's expected lag behind a moving reference [s].
+        lead_s: The chain's lead: the largest lag in whole task periods [s].
+    """
+
+    module_lag_s: np.ndarray
+    lead_s: float
+
+
+def module_lags_s(profiles: Sequence[ModuleProfile],
+                  response_time_s: Sequence[float | None], damping_nm_s_per_rad: np.ndarray,
+                  tilt_stiffness_nm_per_rad: np.ndarray, control_period_s: float) -> np.ndarray:
+    """Each module's expected lag behind a moving tilt reference ``(N,)`` [s].
+
+    Args:
+        profiles: The modules' declared (nominal) profiles, base to tip.
+        response_time_s: Each FFvI's expected-response time constant [s] (``None``: the
+            controller integrates the raw reference error, no lag by design).
+        damping_nm_s_per_rad: ``(N,)`` the sway damping the runtime adds [N m s/rad].
+        tilt_stiffness_nm_per_rad: ``(N,)`` tilt stiffness with the gravity gradient of the
+            chain above [N m/rad] (nominal chain and models).
+        control_period_s: The control period: the I/O model's one cycle [s].
+    """
+    lags = np.empty(len(profiles))
+    for k, profile in enumerate(profiles):
+        regulator = profile.regulator
+        # Dead time: Table 5's identified regulator delay (0 where a profile declares none).
+        dead_s = float(getattr(regulator, "dead_time_s", 0.0))
+        regulator_s = 0.5 * (regulator.fill_time_constant_s + regulator.exhaust_time_constant_s)
+        damping = float(damping_nm_s_per_rad[k]) + profile.joint_damping_nm_s_per_rad
+        stiffness = float(tilt_stiffness_nm_per_rad[k])
+        mechanical_s = damping / stiffness if stiffness > 0.0 else math.inf
+        expected = response_time_s[k]
+        own_s = regulator_s + mechanical_s
+        lags[k] = control_period_s + dead_s + (own_s if expected is None else max(expected, own_s))
+    return lags
+
+
+def reference_lead(module_lag_s: np.ndarray, task_period_s: float) -> ReferenceLead:
+    """The chain's lead from its modules' lags (the largest, rounded to task periods)."""
+    lags = np.asarray(module_lag_s, dtype=float)
+    worst = float(lags.max(initial=0.0))
+    if not math.isfinite(worst):
+        worst = 0.0     # a module that cannot stand is refused at load; no lead then
+    periods = round(worst / task_period_s)
+    return ReferenceLead(lags, periods * task_period_s)
+
+
+__all__ = ["ReferenceLead", "module_lags_s", "reference_lead"]
