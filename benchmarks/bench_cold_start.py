@@ -19,16 +19,16 @@ reached (user + system, read from ``/proc/PID/stat`` as the line appears). Wall-
 figures on a shared machine are noisy (other processes take the cores): repeat, compare
 medians, and read the CPU figure, which is what the run costs on an idle machine.
 
-``--kernels`` runs ``cascade demo --no-viz`` of the installed tree once in a child process
-with an empty temporary Numba cache, and prints every
-project kernel Numba compiled: when the compilation started, its time including the
-kernels it pulled in [s] (top-level calls only), wall and CPU (``time.process_time``), and
-how many specialisations (signatures) it got; a kernel with several signatures compiles
-several times. It marks the kernels compiled before the first goal was reached, sums them
-by owner (the resolver, ``pneutrunk.cascade.resolver``; the module level,
-``pneutrunk.modules``), and lists every helper compiled more than once (a
-``register_jitable`` helper compiles once per caller *kind*: Numba keys it on the caller's
-flags, and a jitable caller has no CPython wrapper).
+``--kernels`` runs the goals of ``cascade demo --no-viz`` of the installed tree once in a
+child process with an empty temporary Numba cache (with the CLI's helper process for the
+late kernels, see :mod:`pneutrunk.cascade.warmup`; ``PNEUTRUNK_BACKGROUND_COMPILE=0`` for
+none), and prints every project kernel this process compiled: when the compilation
+started, its time including the kernels it pulled in [s] (top-level calls only), wall and
+CPU (``time.process_time``), and whether it came before the first goal; the compile CPU by
+owner (the resolver, ``pneutrunk.cascade.resolver``; the module level,
+``pneutrunk.modules``); and every helper compiled more than once (a ``register_jitable``
+helper compiles once per caller *kind*: Numba keys it on the caller's flags, and a jitable
+caller has no CPython wrapper).
 """
 
 from __future__ import annotations
@@ -228,8 +228,11 @@ def run_demo_recording_compiles() -> tuple[list[KernelCompile], dict[str, float]
     from pneutrunk.cascade.config import default_config
     from pneutrunk.cascade.demo import run_demo
     from pneutrunk.cascade.runtime.runtime import Chain
+    from pneutrunk.cascade.warmup import KernelWarmup
 
-    with Chain(default_config(), seed=0) as chain:
+    # As the CLI: the helper process takes the late kernels (unless switched off).
+    with KernelWarmup(command_name="cascade demo", background=True), \
+            Chain(default_config(), seed=0) as chain:
         run_demo(chain, progress=progress)
     marks["total_s"] = time.perf_counter() - t0
     marks["total_cpu_s"] = time.process_time() - c0

@@ -14,15 +14,17 @@ says so.
 
 On that first cache miss, :class:`KernelWarmup` (when asked, as the CLI does) also starts
 ``python -m pneutrunk.cascade.warmup``: a helper process that compiles the late kernels
-(:func:`late_kernel_arguments`: the FFvI step, the twin's regulator and integration steps)
-into the same cache on the other core, while this process compiles the kernels it needs
-first. A run calls the late ones only once the chain, its resolver and load rule are set up
-(about 8 s of CPU later on a cold start), so by then they are in the cache and load in
-milliseconds. The helper does not take the resolver's kernels: an earlier version did, and
-its first goal came 1.12x *later*, since they are most of the compile time and the helper
-became the critical path. It compiles by signature, from arguments of the types the callers
-pass (a test checks they are the same), so it runs no other kernel and compiles nothing
-twice. ``PNEUTRUNK_BACKGROUND_COMPILE=0`` turns it off.
+(:func:`late_kernel_arguments`) into the same cache on the other core, while this process
+compiles the kernels it needs first. The late kernels are, in this order, the resolver's QP
+step (``prepare_step``: the largest kernel, about 40 % of the compile before the first goal,
+and the last one a run needs before it: the chain, its load rule and the twin's and FFvI's
+kernels come first), the active-set refinement (needed after the first goal), then the FFvI
+step and the twin's regulator and integration steps (for commands without a resolver). By
+the time this process calls one, it is in the cache and loads in milliseconds. An earlier
+version gave the helper *all* the resolver's kernels: its first goal came 1.12x later, since
+the helper became the critical path; this one takes only what comes last. It compiles by
+signature, from arguments of the types the callers pass (a test checks they are the same),
+so it runs no other kernel. ``PNEUTRUNK_BACKGROUND_COMPILE=0`` turns it off.
 """
 
 from __future__ import annotations
@@ -69,14 +71,28 @@ class _FirstProjectCompile(event.Listener):
 
 
 def late_kernel_arguments() -> tuple[tuple[Callable, tuple], ...]:
-    """Each late kernel with arguments of the types its callers pass.
+    """The late kernels in the helper's order, each with arguments of its callers' types.
 
     Built from the same record types and constructors as the callers
-    (:class:`~pneutrunk.modules.control.ffvi.FFvIController`,
+    (:class:`~pneutrunk.cascade.resolver.solver.Resolver` and its
+    :class:`~pneutrunk.cascade.resolver.qp.ResolverQP`,
+    :class:`~pneutrunk.modules.control.ffvi.FFvIController`,
     :class:`~pneutrunk.modules.physics.dynamics.ChainDynamics`), without running any kernel.
     """
     import numpy as np
 
+    from pneutrunk.cascade.resolver.feedforward import BAND_DTYPE
+    from pneutrunk.cascade.resolver.qp import (
+        CostWeights,
+        GoalLinearisation,
+        StepLimits,
+        StepStart,
+        prepare_step,
+        qp_buffer_size,
+        qp_views,
+        refine_active_set,
+    )
+    from pneutrunk.modules.calibration.feedforward import FEEDFORWARD_DTYPE
     from pneutrunk.modules.control.ffvi_step import (
         CONFIG_DTYPE,
         STATE_DTYPE,
@@ -92,7 +108,17 @@ def late_kernel_arguments() -> tuple[tuple[Callable, tuple], ...]:
             np.zeros(1, CONFIG_DTYPE), np.zeros(1, STATE_DTYPE), output_arrays())
     regulator = (np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(1, REGULATOR_DTYPE))
     motion = (np.zeros(2), np.zeros(2), np.zeros(2), 1e-3)  # q, v, a, dt_s
-    return ((ffvi_step, ffvi), (regulator_step, regulator), (integrate, motion))
+    n = 1  # the types do not depend on the module count
+    qp = qp_views(np.zeros(qp_buffer_size(n)), n)
+    step_args = (np.zeros(n, FEEDFORWARD_DTYPE),
+                 GoalLinearisation(np.zeros((3, 2 * n)), np.zeros(3), np.zeros(3)),
+                 CostWeights(damping=0.0, regularisation=0.0, posture_squared=0.0,
+                             stiffness_step=0.0),
+                 StepStart(np.zeros((n, 2)), np.zeros(n), np.zeros(n), np.zeros((n, 3))),
+                 StepLimits(np.zeros(n, BAND_DTYPE), 0.0, 0.0), qp)
+    refine = (qp, np.zeros(6 * n), np.zeros(3 * n), np.zeros(6 * n))  # duals, x, y
+    return ((prepare_step, step_args), (refine_active_set, refine), (ffvi_step, ffvi),
+            (regulator_step, regulator), (integrate, motion))
 
 
 def compile_late_kernels() -> None:

@@ -81,7 +81,8 @@ def test_every_cli_command_announces_a_first_run_compile(monkeypatch, capsys) ->
 
 
 def test_the_late_kernels_are_compiled_for_the_types_their_callers_pass() -> None:
-    """What the helper compiles is what the FFvI controller and the twin then call."""
+    """What the helper compiles is what the resolver, the FFvI controller and the twin call."""
+    from pneutrunk.cascade import PoseGoal, Resolver, build_chain, default_config
     from pneutrunk.modules.calibration.feedforward import load_default_model
     from pneutrunk.modules.control import FFvIController
     from pneutrunk.modules.physics.dynamics import ChainDynamics
@@ -94,7 +95,13 @@ def test_the_late_kernels_are_compiled_for_the_types_their_callers_pass() -> Non
     twin = ChainDynamics(ChainModel([PNEUTRUNK, PNEUTRUNK]))
     twin.set_setpoints(np.full((2, 3), 2.0))
     twin.step(5)
+    built = build_chain(default_config())
+    resolver = Resolver(built)
+    tilts = np.radians([[4.0, -3.0], [3.0, 2.0], [-2.0, 4.0]])
+    result = resolver.solve(PoseGoal.from_se3(built.model.tip_pose(tilts)))
+    resolver.qp.refine(np.zeros(6 * built.module_count))  # the active-set kernel, as called
     assert np.all(np.isfinite(out.pressures_bar)) and np.all(np.isfinite(twin.q))
+    assert result.status in ("reached", "clamped")
     for kernel, _ in warmup.late_kernel_arguments():
         assert len(kernel.signatures) == 1, (kernel.py_func.__name__, kernel.signatures)
 
