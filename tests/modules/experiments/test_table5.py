@@ -1,5 +1,7 @@
 """Table 5 (issue 12): the twin's step figures beside the paper's, and the dynamic fit."""
 
+import dataclasses
+
 import pytest
 
 from pneutrunk.modules.errors import InvalidInputError
@@ -61,3 +63,18 @@ def test_an_unknown_parameter_path_is_refused():
 def test_a_budget_below_the_simplex_is_refused():
     with pytest.raises(InvalidInputError, match="max_evaluations"):
         table5.fit_dynamics(PNEUTRUNK, Setup(), max_evaluations=3)
+
+
+def test_the_shipped_table5_profile_reproduces_the_pid_settling():
+    # Issue 12's target: PID settling within +-30 % of Table 5 in at least 3 of 4
+    # transitions, on the step experiment's full run, with the controller declaring the
+    # default module (the fitted profile's statics are the default's).
+    from pneutrunk.modules.profile.parameters import get_profile
+
+    plant = get_profile("pneutrunk_table5")
+    assert dataclasses.replace(plant, name="x", regulator=PNEUTRUNK.regulator, **{
+        k: getattr(PNEUTRUNK, k) for k in ("bending_creep_stiffness_nm_per_rad",
+                                           "bending_creep_time_s", "joint_friction_nm")}
+    ) == dataclasses.replace(PNEUTRUNK, name="x")
+    rows = table5.measure_table5(Setup(plant=plant), ("pid",))["pid"]
+    assert sum(r.settling_within(0.3) for r in rows) >= 3
