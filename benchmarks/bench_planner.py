@@ -12,6 +12,10 @@
   the path; peer: the runtime's default single-goal reference
   (:class:`~pneutrunk.planners.path.MinimumJerkPath`) on the same ticks.
 
+Planning and its peer are timed on the wall clock and on this thread's CPU clock
+(``time.thread_time``): on a machine shared with other work the CPU figures say what the
+computation costs, the wall figures what a user waits.
+
 Usage: ``python benchmarks/bench_planner.py [--modules 6] [--runs 7]``; prints one JSON object.
 Targets (issue 10): planning <= 100 ms, reference <= 20 us per tick.
 """
@@ -72,18 +76,20 @@ def main() -> None:
     zeros, stiffness = np.zeros((n, 2)), np.full(n, 9.0)
     approached = plan(spec, resolver, zeros, stiffness, PERIOD_S)   # also warms Numba up
     tilts0 = approached.start_tilts_rad
-    planning, peer, planned = [], [], None
+    planning, peer, planning_cpu, peer_cpu, planned = [], [], [], [], None
     for _ in range(args.runs):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.thread_time()
         planned = plan(approached.spec, resolver, tilts0, stiffness, PERIOD_S)
         planning.append(time.perf_counter() - start)
+        planning_cpu.append(time.thread_time() - start_cpu)
         goals = planned.timed.grid_goals
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.thread_time()
         tilts, s = tilts0, stiffness
         for goal in goals:                      # the peer: the resolves alone
             result = resolver.solve(goal, initial_tilts_rad=tilts, initial_stiffness_bar=s)
             tilts, s = result.tilts_rad, result.stiffness_bar
         peer.append(time.perf_counter() - start)
+        peer_cpu.append(time.thread_time() - start_cpu)
     reference = planned.reference
     grid = np.arange(len(reference.grid_goals)) * PERIOD_S
     off_grid = grid[:-1] + 0.5 * PERIOD_S
@@ -98,6 +104,12 @@ def main() -> None:
         "planning_over_path_duration": float(np.median(planning) / planned.duration_s),
         "peer_resolves_only": _stats(peer),
         "planning_over_peer": float(np.median(planning) / np.median(peer)),
+        "planning_cpu": _stats(planning_cpu),
+        "planning_cpu_over_path_duration": float(np.median(planning_cpu) / planned.duration_s),
+        "peer_resolves_only_cpu": _stats(peer_cpu),
+        "planning_over_peer_cpu": float(np.median(planning_cpu) / np.median(peer_cpu)),
+        "resolve_cpu_per_sample_ms": float(np.median(peer_cpu) / len(planned.timed.grid_goals)
+                                           * 1e3),
         "reference_on_grid_us": on_us,
         "reference_off_grid_us": _per_call_us(reference, off_grid),
         "peer_minimum_jerk_us": _per_call_us(single, off_grid),
