@@ -67,8 +67,7 @@ def module_lags_s(profiles: Sequence[ModuleProfile],
     lags = np.empty(len(profiles))
     for k, profile in enumerate(profiles):
         regulator = profile.regulator
-        # Dead time: Table 5's identified regulator delay (0 where a profile declares none).
-        dead_s = float(getattr(regulator, "dead_time_s", 0.0))
+        dead_s = regulator.dead_time_s      # Table 5's transport delay (0 by default)
         regulator_s = 0.5 * (regulator.fill_time_constant_s + regulator.exhaust_time_constant_s)
         damping = float(damping_nm_s_per_rad[k]) + profile.joint_damping_nm_s_per_rad
         stiffness = float(tilt_stiffness_nm_per_rad[k])

@@ -36,8 +36,6 @@ def test_a_slow_loaded_module_lags_by_its_regulators_and_its_damping_over_stiffn
 
 def test_the_regulators_dead_time_adds_to_the_lag() -> None:
     profile = ModuleProfile()
-    if "dead_time_s" not in {f.name for f in dataclasses.fields(profile.regulator)}:
-        pytest.skip("this profile version declares no regulator dead time")
     delayed = dataclasses.replace(profile, regulator=dataclasses.replace(
         profile.regulator, dead_time_s=0.05))
     plain, late = module_lags_s([profile, delayed], [0.19, 0.19], np.zeros(2),
