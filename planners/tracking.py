@@ -2,9 +2,10 @@
 
 - :func:`tracking_lag_s`: the delay of the tip behind the reference that best explains a
   :class:`~pneutrunk.cascade.runtime.runtime.FollowOutcome`'s trace (the same estimator as the
-  paper's sine experiment, :func:`pneutrunk.modules.experiments.metrics.response_lag_s`). A
-  ``RuntimeOptions(reference_lead_s=...)`` identified this way on one path makes up for the
-  closed loop's lag on others.
+  paper's sine experiment, :func:`pneutrunk.modules.experiments.metrics.response_lag_s`). By
+  default the runtime resolves every motion ahead by the lag its modules declare
+  (``Chain.reference_lead``), so what this measures is the lag left over; with
+  ``RuntimeOptions(reference_lead_s=0)`` it is the closed loop's own.
 - :func:`stream`: send a timed reference to ``Chain.command_pose`` one goal per task tick, as a
   user streaming poses at the task rate would, and measure the tip against the reference
   the same way ``Chain.follow`` does.
