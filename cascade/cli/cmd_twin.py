@@ -17,10 +17,14 @@ def register(subparsers: Subcommands) -> None:
     actions = parser.add_subparsers(dest="action", metavar="ACTION")
     actions.required = True
     report = actions.add_parser(
-        "report", help="measure tilt extremes, step response, slow return and hysteresis",
+        "report", help="measure tilt extremes, step response, slow return, hysteresis and "
+                       "Table 5",
         description="Measure the module twin against the paper: tilt extremes at 0-5 bar "
                     "(Table 1), the 0 -> 5 bar step (rise time, overshoot), the slow passive "
-                    "return and the hysteresis of the free length, each beside its target.")
+                    "return and the hysteresis of the free length, each beside its target; "
+                    "and Table 5: the step sequence (-8, 10) <-> (8, -10) deg with the "
+                    "paper's PID and FFvI, rise, settling, first maximum and overshoot of "
+                    "each transition beside the paper's.")
     source = report.add_mutually_exclusive_group()
     source.add_argument("--profile", default="pneutrunk", help="built-in module profile name")
     source.add_argument("--profile-file", metavar="YAML",
