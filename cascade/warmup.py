@@ -18,7 +18,7 @@ On that first cache miss, :class:`KernelWarmup` (when asked, as the CLI does) al
 compiles the kernels it needs first. The late kernels are, in this order, the resolver's QP
 step (``prepare_step``: the largest kernel, about 40 % of the compile before the first goal,
 and the last one a run needs before it: the chain, its load rule and the twin's and FFvI's
-kernels come first), the active-set refinement (needed after the first goal), then the FFvI
+kernels come first), the active-set iteration (needed after the first goal), then the FFvI
 step and the twin's regulator and integration steps (for commands without a resolver). By
 the time this process calls one, it is in the cache and loads in milliseconds. An earlier
 version gave the helper *all* the resolver's kernels: its first goal came 1.12x later, since
@@ -87,10 +87,10 @@ def late_kernel_arguments() -> tuple[tuple[Callable, tuple], ...]:
         GoalLinearisation,
         StepLimits,
         StepStart,
+        active_set_iteration,
         prepare_step,
         qp_buffer_size,
         qp_views,
-        refine_active_set,
     )
     from pneutrunk.modules.calibration.feedforward import FEEDFORWARD_DTYPE
     from pneutrunk.modules.control.ffvi_step import (
@@ -116,8 +116,9 @@ def late_kernel_arguments() -> tuple[tuple[Callable, tuple], ...]:
                              stiffness_step=0.0),
                  StepStart(np.zeros((n, 2)), np.zeros(n), np.zeros(n), np.zeros((n, 3))),
                  StepLimits(np.zeros(n, BAND_DTYPE), 0.0, 0.0), qp)
-    refine = (qp, np.zeros(6 * n), np.zeros(3 * n), np.zeros(6 * n))  # duals, x, y
-    return ((prepare_step, step_args), (refine_active_set, refine), (ffvi_step, ffvi),
+    # The active-set iteration and, compiled within it, the refinement it calls.
+    active_set = (qp, 5, np.zeros(3 * n), np.zeros(6 * n))  # rounds, x, multipliers
+    return ((prepare_step, step_args), (active_set_iteration, active_set), (ffvi_step, ffvi),
             (regulator_step, regulator), (integrate, motion))
 
 

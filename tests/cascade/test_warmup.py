@@ -99,7 +99,9 @@ def test_the_late_kernels_are_compiled_for_the_types_their_callers_pass() -> Non
     resolver = Resolver(built)
     tilts = np.radians([[4.0, -3.0], [3.0, 2.0], [-2.0, 4.0]])
     result = resolver.solve(PoseGoal.from_se3(built.model.tip_pose(tilts)))
-    resolver.qp.refine(np.zeros(6 * built.module_count))  # the active-set kernel, as called
+    # The active-set kernels, called as the QP calls them (no budget: nothing skips them).
+    resolver.qp.refine(np.zeros(6 * built.module_count))
+    resolver.qp.active_set()
     assert np.all(np.isfinite(out.pressures_bar)) and np.all(np.isfinite(twin.q))
     assert result.status in ("reached", "clamped")
     for kernel, _ in warmup.late_kernel_arguments():
