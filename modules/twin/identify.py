@@ -7,7 +7,9 @@ sensor's zero error. :func:`identify_static` fits, with ``scipy.optimize.least_s
 the parameters that shape that map:
 
 - the free-length curve ``z_e(P)``: its cubic, quadratic and linear coefficients (eq. 4),
-- the effective area (the bellows' force and stiffness per bar, eq. 8),
+- the effective area, its slope ``dA/dz`` and the dead volume of the tubes (the bellows'
+  force per bar and how their stiffness grows with pressure, eq. 8: the clouds' tilt per bar
+  changes with P_agr in a way the area alone does not give),
 - the bending stiffness of the bellows,
 - which pressure column drives which bellows (the profile's ``bellows_order``, chosen
   among the 6 permutations before the fit) and a rotation of the bellows pattern about z
@@ -19,6 +21,14 @@ Fitted on the cloud's points with ``|alpha| <= fit_tilt_limit_deg`` and ``P_agr`
 ``max_fit_points`` of them. The hysteresis level is not identified (the relaxed equilibrium
 is fitted; the clouds' repeat runs at the same pressures set its size, it stays the base
 profile's).
+
+What this structure misses, measured on data1..3 (the residual of the shipped fits, then
+corrected by least squares with extra terms): per-bellows offsets and gains (affine in the
+pressures) remove 6 / 5 / 25 % of the RMS; the last move's direction per bellows (a proxy
+for hysteresis), under 1 %; any quintic function of the twin's own tilt, 20 / 19 / 38 %; a
+cubic in the tilt and P_agr together, 28 / 24 / 50 %, down to 1.05 / 1.07 / 1.04 times the
+floor. So the map errs in how the tilt per bar changes with P_agr, beyond what the area,
+its slope and the dead volume (eq. 8) give, and 1.25x the floor is not reached.
 
 The figure to judge it by is the black-box floor (:func:`polynomial_floor_deg`): the RMS of
 a 5th-order polynomial from the three pressures to the two tilts fitted to the same points,
@@ -45,7 +55,8 @@ PARAMETERS: tuple[str, ...] = ("free_length_linear_01mm_per_bar",
                                "free_length_quadratic_01mm_per_bar2",
                                "free_length_cubic_01mm_per_bar3", "effective_area_m2",
                                "bending_stiffness_nm_per_rad", "pattern_rotation_deg",
-                               "bias_x_deg", "bias_y_deg")
+                               "bias_x_deg", "bias_y_deg", "area_slope_m2_per_m",
+                               "tube_volume_m3")
 
 
 class IdentificationError(ModuleError, ValueError):
@@ -153,10 +164,12 @@ def polynomial_floor_deg(pressures_bar: np.ndarray, tilts_deg: np.ndarray,
 
 
 def _with(base: ModuleProfile, values: np.ndarray, name: str) -> ModuleProfile:
-    c1, c2, c3, area, bending, rotation, bias_x, bias_y = (float(v) for v in values)
+    c1, c2, c3, area, bending, rotation, bias_x, bias_y, slope, tube = (float(v)
+                                                                        for v in values)
     c0 = base.bellows.free_length_coeffs_01mm[3]
     bellows = dataclasses.replace(base.bellows, free_length_coeffs_01mm=(c3, c2, c1, c0),
-                                  free_length_scale=1.0, effective_area_m2=area)
+                                  free_length_scale=1.0, effective_area_m2=area,
+                                  area_slope_m2_per_m=slope, tube_volume_m3=tube)
     sensor = dataclasses.replace(base.sensor, bias_x_deg=bias_x, bias_y_deg=bias_y)
     angles = tuple(a + rotation for a in base.bellows_angles_deg)
     return dataclasses.replace(base, name=name, bellows=bellows, sensor=sensor,
@@ -229,16 +242,19 @@ def identify_static(pressures_bar: np.ndarray, tilts_deg: np.ndarray, source: st
     c3, c2, c1, _ = base.bellows.free_length_coeffs_01mm
     scale = base.bellows.free_length_scale
     x0 = np.array([c1 * scale, c2 * scale, c3 * scale, base.bellows.effective_area_m2,
-                   base.bending_stiffness_nm_per_rad, 0.0, 0.0, 0.0])
+                   base.bending_stiffness_nm_per_rad, 0.0, 0.0, 0.0,
+                   base.bellows.area_slope_m2_per_m, base.bellows.tube_volume_m3])
     # Which file column drives which bellows of the geometry is not known beforehand (the
     # lab's PLC carries a "bellows order" of 6 permutations): try each, with the pattern
     # turned by up to +-40 deg, on a coarse subsample, and fit from the best.
     order, x0[5] = _bellows_order(cloud, index[::max(1, index.size // 80)], base, x0, name)
     base = dataclasses.replace(base, bellows_order=order)
     p_fit, t_fit = cloud.pressures_bar[fit_index][:, order], cloud.tilts_deg[fit_index]
-    lower = np.array([50.0, -40.0, -5.0, 0.2 * x0[3], 0.0, -60.0, -8.0, -8.0])
-    upper = np.array([600.0, 40.0, 5.0, 10.0 * x0[3], 20.0, 60.0, 8.0, 8.0])
-    x_scale = np.array([30.0, 5.0, 0.5, 0.5 * x0[3], 1.0, 5.0, 1.0, 1.0])
+    # Wide enough that no fit of data1..3 ends on a bound (with 20 N m/rad and -40 all
+    # three did: the clouds want a stiffer, more saturating bellows than those allowed).
+    lower = np.array([50.0, -200.0, -20.0, 0.05 * x0[3], 0.0, -60.0, -8.0, -8.0, -0.05, 1e-6])
+    upper = np.array([600.0, 40.0, 20.0, 10.0 * x0[3], 300.0, 60.0, 8.0, 8.0, 0.02, 1e-3])
+    x_scale = np.array([30.0, 5.0, 0.5, 0.5 * x0[3], 1.0, 5.0, 1.0, 1.0, 1e-3, 2e-5])
 
     def residuals(values: np.ndarray) -> np.ndarray:
         return (static_map_deg(_with(base, values, name), p_fit) - t_fit).reshape(-1)
@@ -270,6 +286,8 @@ def profile_overrides(identified: StaticIdentification, base_name: str) -> dict:
         "bending_stiffness_nm_per_rad": p.bending_stiffness_nm_per_rad,
         "bellows": {"free_length_coeffs_01mm": list(p.bellows.free_length_coeffs_01mm),
                     "free_length_scale": p.bellows.free_length_scale,
-                    "effective_area_m2": p.bellows.effective_area_m2},
+                    "effective_area_m2": p.bellows.effective_area_m2,
+                    "area_slope_m2_per_m": p.bellows.area_slope_m2_per_m,
+                    "tube_volume_m3": p.bellows.tube_volume_m3},
         "sensor": {"bias_x_deg": p.sensor.bias_x_deg, "bias_y_deg": p.sensor.bias_y_deg},
     }
