@@ -35,7 +35,11 @@ def register(subparsers: Subcommands) -> None:
                         help="short runs (seconds; for tests, figures not meaningful)")
     parser.add_argument("--ff-model", type=Path, default=None,
                         help="feed-forward model JSON (default: the shipped model)")
-    parser.add_argument("--profile", default="pneutrunk", help="module profile name")
+    parser.add_argument("--profile", default="pneutrunk",
+                        help="module profile the controllers declare (with its shipped model)")
+    parser.add_argument("--plant-profile", default=None,
+                        help="profile the plants are drawn around, e.g. an identified one "
+                             "such as pneutrunk_table5 (default: --profile)")
     parser.add_argument("--json", action="store_true", help="print the checks as one JSON object")
     parser.add_argument("--strict", action="store_true",
                         help="exit 1 when a check is not met (on any plant)")
@@ -44,7 +48,8 @@ def register(subparsers: Subcommands) -> None:
                              "process [processes]")
     plants = parser.add_mutually_exclusive_group()
     plants.add_argument("--plant-seed", type=int, default=DEFAULT_PLANT_SEED,
-                        help="run on the plant drawn with this seed from the profile (each "
+                        help="run on the plant drawn with this seed (default: 0) from the "
+                             "plant profile (each "
                              "parameter within its documented spread, "
                              "pneutrunk.modules.twin.plant)")
     plants.add_argument("--plants", type=int, default=None,
@@ -52,8 +57,9 @@ def register(subparsers: Subcommands) -> None:
                              "and report the median and worst of the headline figures, FFvI "
                              "against its baseline (OUT/plants.md, OUT/plants.json) [plants]")
     plants.add_argument("--nominal-plant", action="store_true",
-                        help="run on the nominal profile itself: the controllers' own model, "
-                             "not an honest plant (DESIGN 3.3a)")
+                        help="run on the plant profile itself, undrawn (without "
+                             "--plant-profile: the controllers' own model, not an honest "
+                             "plant, DESIGN 3.3a)")
     parser.set_defaults(func=run_experiment)
 
 
@@ -97,8 +103,9 @@ def _plant_run(args: argparse.Namespace, profile_name: str, model_json: dict, se
     from pneutrunk.modules.twin.plant import plant_profiles
 
     profile = get_profile(profile_name)
+    base = get_profile(args.plant_profile or profile_name)
     setup = Setup(profile=profile, ff_model=FeedForwardModel.from_dict(model_json),
-                  plant=plant_profiles([profile], seed)[0])
+                  plant=plant_profiles([base], seed)[0])
     quiet = argparse.Namespace(**{**vars(args), "json": True})
     return _run_once(quiet, setup, args.out / f"plant_{seed}", [name], f"plant {seed}")
 
@@ -163,6 +170,7 @@ def _write_plants_report(args: argparse.Namespace, profile, model, names: list[s
     info = {"experiments": names, "quick": args.quick, "plants": len(seeds),
             "plant_seeds": seeds, "partial": partial, "finished_plants": plants_of,
             "total_elapsed_s": total_s, "profile": profile.name,
+            "plant_profile": args.plant_profile or profile.name,
             "ff_model_provenance": model.provenance, "checks_met_on_plants": met,
             "robustness": jsonable([vars(row) for row in robustness]),
             "not_reproduced_on_some_plant": sorted(claims), "figures_over_plants": figures}
@@ -170,7 +178,8 @@ def _write_plants_report(args: argparse.Namespace, profile, model, names: list[s
     (args.out / "plants.json").write_text(json.dumps(info, indent=2) + "\n")
     counts = {key: (count, len(plants_of[key.split(".", 1)[0]])) for key, count in met.items()}
     (args.out / "plants.md").write_text(_plants_markdown(robustness, counts, len(seeds),
-                                                         profile.name, partial))
+                                                         args.plant_profile or profile.name,
+                                                         partial))
     return info
 
 
@@ -202,7 +211,7 @@ def _plants_markdown(rows: list, met: dict[str, tuple[int, int]], plants: int, p
     return "\n".join(lines) + "\n"
 
 
-def _tune(args: argparse.Namespace, profile, model) -> int:
+def _tune(args: argparse.Namespace, profile, model, plant_base) -> int:
     """``cascade experiment tune``: FFvI's response time from the tuning scenarios."""
     from pneutrunk.modules.control import FFvIConfig
     from pneutrunk.modules.experiments.common import Setup
@@ -216,13 +225,15 @@ def _tune(args: argparse.Namespace, profile, model) -> int:
         if target > bar.n:
             bar.update(target - bar.n)
 
-    fit = identify_response_time(profile, Setup(profile=profile, ff_model=model), progress)
+    fit = identify_response_time(profile, Setup(profile=profile, ff_model=model), progress,
+                                 plant_base)
     bar.close()
     shipped = FFvIConfig().response_time_s
     # The default is the median rounded to 0.01 s; more digits than that the spread of the
     # fits (0.07-0.28 s in session 4) does not support.
     agrees = shipped is not None and abs(shipped - round(fit.response_time_s, 2)) < 1e-9
-    info = jsonable({"response_time_s": fit.response_time_s, "low_s": fit.low_s,
+    info = jsonable({"plant_profile": plant_base.name,
+                     "response_time_s": fit.response_time_s, "low_s": fit.low_s,
                      "high_s": fit.high_s, "fits": len(fit.fitted_s),
                      "fitted_s": list(fit.fitted_s), "plant_seeds": list(fit.plant_seeds),
                      "stiffness_bar": list(fit.stiffness_bar),
@@ -235,7 +246,8 @@ def _tune(args: argparse.Namespace, profile, model) -> int:
     else:
         print(f"response_time_s: median {fit.response_time_s:.3f} s of {len(fit.fitted_s)} "
               f"first-order fits ({fit.low_s:.3f}-{fit.high_s:.3f} s), feed-forward alone on "
-              f"tuning plants {', '.join(map(str, fit.plant_seeds))} at "
+              f"tuning plants {', '.join(map(str, fit.plant_seeds))} drawn around "
+              f"'{plant_base.name}' at "
               f"{', '.join(f'{v:g}' for v in fit.stiffness_bar)} bar")
         print(f"shipped FFvIConfig.response_time_s = {shipped}: "
               f"{'agrees' if agrees else 'DIFFERS'} (median rounded to 0.01 s)")
@@ -253,10 +265,11 @@ def run_experiment(args: argparse.Namespace) -> int:
     from pneutrunk.modules.twin.plant import plant_profiles
 
     profile = get_profile(args.profile)
+    plant_base = get_profile(args.plant_profile or args.profile)
     model = (FeedForwardModel.load(args.ff_model) if args.ff_model is not None
              else load_default_model(profile.name))
     if args.name == "tune":
-        return _tune(args, profile, model)
+        return _tune(args, profile, model, plant_base)
     names = list(EXPERIMENTS) if args.name == "all" else [args.name]
     if args.plants is not None and args.plants < 1:
         raise InvalidInputError("--plants", f"must be >= 1, got {args.plants}")
@@ -275,7 +288,7 @@ def run_experiment(args: argparse.Namespace) -> int:
             done = {}
             for seed in seeds:
                 setup = Setup(profile=profile, ff_model=model,
-                              plant=plant_profiles([profile], seed)[0])
+                              plant=plant_profiles([plant_base], seed)[0])
                 checks, sections, elapsed = _run_once(args, setup, args.out / f"plant_{seed}",
                                                       names, f"plant {seed}")
                 for name in names:
@@ -295,12 +308,15 @@ def run_experiment(args: argparse.Namespace) -> int:
         claims = info["not_reproduced_on_some_plant"]
     else:
         seed = seeds[0]
-        plant = None if seed is None else plant_profiles([profile], seed)[0]
+        # --nominal-plant: the plant profile itself, undrawn (with --profile alone, the
+        # controllers' own model).
+        plant = plant_base if seed is None else plant_profiles([plant_base], seed)[0]
         checks, _, elapsed = _run_once(args, Setup(profile=profile, ff_model=model, plant=plant),
                                        args.out, names, "experiment")
         total_s = time.perf_counter() - start_all
         info = {"experiments": names, "quick": args.quick, "elapsed_s": elapsed,
-                "total_elapsed_s": total_s, "profile": profile.name, "plant_seed": seed,
+                "total_elapsed_s": total_s, "profile": profile.name,
+                "plant_profile": plant_base.name, "plant_seed": seed,
                 "ff_model_provenance": model.provenance, "checks": checks,
                 "not_reproduced": _not_reproduced(checks)}
         args.out.mkdir(parents=True, exist_ok=True)
@@ -309,8 +325,12 @@ def run_experiment(args: argparse.Namespace) -> int:
                 for check, ok in c.items()]
         failed = not all(ok for c in checks.values() for ok in c.values())
         claims = info["not_reproduced"]
-    plant_text = ("the nominal profile (the controllers' own model)" if seeds == [None]
-                  else f"plant seed(s) {seeds[0]}" + (f"..{seeds[-1]}" if len(seeds) > 1 else ""))
+    if seeds == [None]:
+        plant_text = ("the nominal profile (the controllers' own model)"
+                      if plant_base.name == profile.name else f"profile '{plant_base.name}'")
+    else:
+        plant_text = (f"plant(s) drawn around '{plant_base.name}', seed(s) {seeds[0]}"
+                      + (f"..{seeds[-1]}" if len(seeds) > 1 else ""))
     if args.json:
         print_json(info)
     else:

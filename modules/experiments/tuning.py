@@ -98,14 +98,16 @@ def fit_time_constant_s(time_s: np.ndarray, response: np.ndarray, start: float) 
 
 
 def identify_response_time(profile: ModuleProfile, setup: Setup | None = None,
-                           progress: Progress | None = None) -> ResponseTimeFit:
+                           progress: Progress | None = None,
+                           plant_profile: ModuleProfile | None = None) -> ResponseTimeFit:
     """Fit the feed-forward's own response time on the tuning plants, levels and steps.
 
     Args:
-        profile: The nominal profile (what the controller declares); the tuning plants are
-            drawn around it.
+        profile: The nominal profile (what the controller declares).
         setup: The controllers' side (feed-forward model); its ``plant`` is ignored.
         progress: Called with the fraction done.
+        plant_profile: The profile the tuning plants are drawn around (default: ``profile``;
+            an identified profile tunes for the plants it stands for).
     """
     base = setup or Setup(profile=profile)
     steps = tuning_steps()
@@ -113,7 +115,7 @@ def identify_response_time(profile: ModuleProfile, setup: Setup | None = None,
             for step in steps]
     fitted = []
     for i, (seed, level, (start, end)) in enumerate(runs):
-        plant = plant_profiles([profile], seed)[0]
+        plant = plant_profiles([plant_profile or profile], seed)[0]
         setup_i = Setup(profile=profile, ff_model=base.model(), loop=base.loop, seed=base.seed,
                         plant=plant)
         loop = setup_i.loop_for(setup_i.controller("ff", level), 900 + i)

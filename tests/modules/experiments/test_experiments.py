@@ -233,7 +233,17 @@ def test_cli_default_runs_a_drawn_plant_and_says_what_it_does_not_reproduce(tmp_
     assert all(f"check {c} failed" in text for c in failed)
     assert main(["experiment", "sine", "--quick", "--out", str(tmp_path / "b"),
                  "--nominal-plant"]) == 0
-    assert json.loads((tmp_path / "b" / "run.json").read_text())["plant_seed"] is None
+    nominal = json.loads((tmp_path / "b" / "run.json").read_text())
+    assert nominal["plant_seed"] is None and nominal["plant_profile"] == "pneutrunk"
+    # An identified profile as the plant; the controllers keep the nominal one and its model.
+    assert main(["experiment", "sine", "--quick", "--out", str(tmp_path / "c"),
+                 "--nominal-plant", "--plant-profile", "pneutrunk_table5"]) == 0
+    identified = json.loads((tmp_path / "c" / "run.json").read_text())
+    assert (identified["profile"], identified["plant_profile"]) == ("pneutrunk",
+                                                                    "pneutrunk_table5")
+    sine = [json.loads((tmp_path / d / "summary.json").read_text())["sine"]["pid"]["lag_s"]
+            for d in ("b", "c")]
+    assert sine[0] != sine[1]
 
 
 def test_cli_jobs_run_the_same_plants_in_worker_processes(tmp_path):
