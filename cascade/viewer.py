@@ -52,6 +52,7 @@ STATUS_COLOURS: dict[str, int] = {
     "moving": 0x3080e0,
     "reached": 0x20b040,
     "clamped": 0xe0a020,
+    "overloaded": 0xe06010,
     "unreachable": 0xd02020,
     "missed": 0xe05090,
 }

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from pneutrunk.cascade.cli import Subcommands
+from pneutrunk.cascade.cli import EXIT_FAILURE, EXIT_OK, Subcommands
 from pneutrunk.cascade.cli.goal_args import add_goal_arguments, goal_from_args
 
 
@@ -15,7 +15,10 @@ def register(subparsers: Subcommands) -> None:
         "resolve", help="split an end-effector goal into per-module targets (OSQP resolver)",
         description="Resolve one tip goal into tilt and aggregate-pressure targets per module, "
                     "with the bellows pressures the feed-forward models predict. With no "
-                    "--rpy-deg or --axis the goal is position only.")
+                    "--rpy-deg or --axis the goal is position only. Exit code 0 when the "
+                    "goal is met (reached, clamped), 1 when it is not (unreachable, "
+                    "timed_out) or when a module cannot carry its load there (overloaded), "
+                    "2 on invalid input.")
     parser.add_argument("config", help="chain YAML, or 'default' for the built-in 3 modules")
     add_goal_arguments(parser)
     parser.add_argument("--stiffness-bar", type=float, nargs="+", metavar="BAR",
@@ -37,6 +40,7 @@ def result_dict(result) -> dict:  # noqa: ANN001 - a ResolverResult
         "iterations": result.iterations,
         "restarts": result.restarts,
         "out_of_reach": result.out_of_reach,
+        "overloaded_modules": [k + 1 for k in result.overloaded_modules],
         "solve_ms": result.solve_time_s * 1e3,
         "modules": [{"alpha_x_deg": m.alpha_x_deg, "alpha_y_deg": m.alpha_y_deg,
                      "stiffness_bar": m.stiffness_bar,
@@ -62,14 +66,20 @@ def run_resolve(args: argparse.Namespace) -> int:
     result = resolver.solve(goal_from_args(args),
                             budget_s=None if budget is None else budget * 1e-3)
     out = result_dict(result)
+    code = EXIT_OK if result.status in ("reached", "clamped") else EXIT_FAILURE
     if args.json:
         print_json(out)
-        return 0
+        return code
     ori = "-" if result.orientation_error_deg is None else \
         f"{result.orientation_error_deg:.4f} deg"
     reach = "; provably out of reach" if result.out_of_reach else ""
     print(f"status: {result.status}{reach}; residual {result.position_error_mm:.4f} mm, {ori}; "
           f"{result.iterations} iterations, {result.solve_time_s * 1e3:.2f} ms")
+    if result.status == "overloaded":
+        modules = ", ".join(str(k + 1) for k in result.overloaded_modules)
+        print(f"overloaded: no P_agr in the model's range carries the load of module(s) "
+              f"{modules} within the {resolver.load.max_sag_rad * 180.0 / math.pi:g} deg sag "
+              "limit at these tilts (held at the top of the range; the closed loop may sag)")
     print(format_table(
         ("module", "alpha_x [deg]", "alpha_y [deg]", "P_agr [bar]", "min P_agr [bar]",
          "pressures [bar]"),
@@ -77,4 +87,4 @@ def run_resolve(args: argparse.Namespace) -> int:
           "-" if m["min_stiffness_bar"] is None else m["min_stiffness_bar"],
           " ".join(f"{p:.3f}" for p in m["pressures_bar"]))
          for k, m in enumerate(out["modules"])]))
-    return 0
+    return code

@@ -9,8 +9,8 @@ from typing import Literal
 
 import numpy as np
 
-Status = Literal["reached", "clamped", "unreachable", "timed_out"]
-STATUSES: tuple[str, ...] = ("reached", "clamped", "unreachable", "timed_out")
+Status = Literal["reached", "clamped", "overloaded", "unreachable", "timed_out"]
+STATUSES: tuple[str, ...] = ("reached", "clamped", "overloaded", "unreachable", "timed_out")
 
 
 @dataclass(frozen=True)
@@ -51,9 +51,12 @@ class ResolverResult:
     """Outcome of :meth:`Resolver.solve`.
 
     Attributes:
-        status: ``reached``, ``clamped``, ``unreachable`` or ``timed_out`` (the time budget
-            ran out before the goal was met or found out of reach: the targets are the best
-            feasible iterate so far, the residual says how far off it is); see
+        status: ``reached``, ``clamped``, ``overloaded`` (the goal is met, but at these
+            tilts at least one module's load is carried by no ``P_agr`` of its model's range
+            within the sag limit: :attr:`overloaded_modules`; the closed loop may sag
+            there), ``unreachable`` or ``timed_out`` (the time budget ran out before the
+            goal was met or found out of reach: the targets are the best feasible iterate
+            so far, the residual says how far off it is); see
             :mod:`pneutrunk.cascade.resolver.solver`.
         tilts_rad: ``(N, 2)`` tilts ``(alpha_x, alpha_y)`` [rad].
         stiffness_bar: ``(N,)`` aggregate pressures [bar].
@@ -104,6 +107,11 @@ class ResolverResult:
             for t, s, p, s_min, c in zip(self.tilts_rad, self.stiffness_bar,
                                          self.pressures_bar, self.min_stiffness_bar,
                                          self.stiffness_clamped, strict=True))
+
+    @property
+    def overloaded_modules(self) -> tuple[int, ...]:
+        """Indices (from 0 at the base) of the modules whose load no ``P_agr`` in range carries."""
+        return tuple(int(k) for k in np.flatnonzero(np.isinf(self.min_stiffness_bar)))
 
     @property
     def position_error_mm(self) -> float:

@@ -18,9 +18,12 @@ not help, the step is halved. The returned targets therefore never violate a til
 Status (:data:`STATUSES`): ``reached`` (the goal is met within the configured tolerances and
 every module runs at its requested stiffness), ``clamped`` (met, but limits moved at least
 one module's stiffness away from the request: the load rule, the ``P_agr`` range or the
-pressure band), ``unreachable`` (not met; the targets are the closest feasible ones found
-and the residual says how far off they are), ``timed_out`` (the time budget of the call ran
-out first; the targets are the best feasible iterate so far, with its residual).
+pressure band), ``overloaded`` (met, but at least one module's load is carried by no
+``P_agr`` of its model's range within the sag limit: it is held at the top of its range and
+the closed loop may sag there), ``unreachable`` (not met; the targets are the closest
+feasible ones found and the residual says how far off they are), ``timed_out`` (the time
+budget of the call ran out first; the targets are the best feasible iterate so far, with
+its residual).
 
 Example::
 
@@ -730,6 +733,10 @@ class Resolver:
         clamped = np.abs(it.stiffness - outcome.preferred_stiffness_bar) > _STIFFNESS_TOL_BAR
         if not outcome.met:
             status: Status = "timed_out" if outcome.timed_out else "unreachable"
+        elif np.any(np.isinf(s_min)):
+            # Met, but a module's load exceeds what its model's P_agr range carries (the
+            # search held it at the top of the range): not a clean success.
+            status = "overloaded"
         elif np.any(clamped):
             status = "clamped"
         else:

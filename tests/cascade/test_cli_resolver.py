@@ -83,9 +83,9 @@ def test_resolve_reaches_the_pose_of_feasible_tilts(capsys, orientation):
         assert math.isclose(sum(m["pressures_bar"]), m["stiffness_bar"], rel_tol=0.05)
 
 
-def test_resolve_reports_an_unreachable_goal(capsys):
+def test_resolve_reports_an_unreachable_goal_with_exit_1(capsys):
     code, out, _ = run(capsys, "resolve", "default", "--pose", "0", "0", "1.5")
-    assert code == 0
+    assert code == 1
     assert "status: unreachable" in out and "mm" in out
 
 
@@ -93,7 +93,7 @@ def test_resolve_says_when_a_goal_is_provably_out_of_reach(capsys):
     """0.4 m above the first joint of the 3-module chain (reach 0.4 m) plus 0.1 m."""
     code, out, _ = run(capsys, "resolve", "default", "--pose", "0", "0", "0.58", "--json")
     data = json.loads(out)
-    assert code == 0 and data["status"] == "unreachable" and data["out_of_reach"]
+    assert code == 1 and data["status"] == "unreachable" and data["out_of_reach"]
     assert data["restarts"] == 0
 
 
@@ -103,8 +103,30 @@ def test_resolve_with_a_budget_reports_a_timeout(capsys):
     code, out, _ = run(capsys, "resolve", "default", "--pose", "0.08", "0", "0.45",
                        "--budget-ms", "1", "--json")
     data = json.loads(out)
-    assert code == 0 and data["status"] in ("timed_out", "unreachable")
+    assert code == 1 and data["status"] in ("timed_out", "unreachable")
     assert data["solve_ms"] < 50.0 and math.isfinite(data["position_err_mm"])
+
+
+def test_resolve_says_when_a_module_cannot_carry_its_load(capsys, tmp_path):
+    """4 kg at the tip of the 3-module chain, the tip of every module at 80 % of its alpha_x
+    range: the goal is met, but no P_agr of the base module's range carries the load within
+    the sag limit. That is not 'clamped' with a zero residual: 'overloaded', exit 1."""
+    from pneutrunk.cascade.config import ChainConfig
+    from pneutrunk.cascade.model import build_chain
+
+    config = tmp_path / "loaded.yaml"
+    config.write_text("name: loaded\nmodule_count: 3\npayload:\n  mass_kg: 4.0\n"
+                      "  offset_m: [0.0, 0.0, 0.0]\n")
+    chain = build_chain(ChainConfig(name="loaded", module_count=3,
+                                    payload={"mass_kg": 4.0, "offset_m": (0.0, 0.0, 0.0)}))
+    tilts = np.tile([0.8 * chain.tilt_limits_rad[0, 0, 1], 0.0], (3, 1))
+    tip = chain.model.tip_pose(tilts).translation
+    code, out, _ = run(capsys, "resolve", str(config), "--pose", *(f"{v:.6f}" for v in tip),
+                       "--json")
+    data = json.loads(out)
+    assert data["status"] == "overloaded" and code == 1
+    assert data["overloaded_modules"] == [1] and data["position_err_mm"] < 0.01
+    assert data["modules"][0]["min_stiffness_bar"] is None
 
 
 @pytest.mark.parametrize("budget", ["0", "-1"])
