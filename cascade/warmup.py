@@ -43,6 +43,10 @@ PROJECT_PACKAGE = "pneutrunk."
 TYPICAL_COMPILE_S = 15
 #: Environment variable that turns the helper process off when set to ``0``.
 BACKGROUND_SWITCH = "PNEUTRUNK_BACKGROUND_COMPILE"
+#: CLI commands that start the helper: the ones that resolve goals. Not ``plc-sim`` and the
+#: other commands: they do not need the resolver's kernels it compiles first, and a core
+#: taken for seconds is what a simulated PLC's 10 ms task must not lose.
+HELPER_COMMANDS = ("demo", "run", "resolve", "bench")
 
 
 def compile_notice(estimate_s: float = TYPICAL_COMPILE_S) -> str:

@@ -158,11 +158,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:  # bare `cascade`: say what there is
         parser.print_help()
         return EXIT_OK
-    from pneutrunk.cascade.warmup import KernelWarmup
+    from pneutrunk.cascade.warmup import HELPER_COMMANDS, KernelWarmup
 
     try:
         # Every command that compiles kernels on a first run says so while it does.
-        with KernelWarmup(command_name=f"cascade {args.command}", background=True):
+        with KernelWarmup(command_name=f"cascade {args.command}",
+                          background=args.command in HELPER_COMMANDS):
             return int(args.func(args) or EXIT_OK)
     except (CascadeError, ModuleError, PlannerError) as exc:
         print(f"cascade {args.command}: error: {exc}", file=sys.stderr)
