@@ -109,6 +109,9 @@ def test_frozen_tilts_are_a_stuck_sensor() -> None:
         far = chain.tip_pose(np.radians(np.tile([6.0, -5.0], (chain.module_count, 1))))
         with pytest.raises(ChainFaultError) as caught:   # the pressures move, the tilts do not
             chain.move_to(PositionGoal(tuple(far.translation)), timeout_s=8.0)
+            # The move may end first, settled on the frozen reading (it looks steady) and
+            # missed; holding on, the controllers keep pushing and the fault must come.
+            chain.run(5.0)
     assert {f.code for f in caught.value.fault.origin} == {"sensor_stuck"}
 
 
