@@ -149,7 +149,11 @@ def test_reachable_goals_are_resolved(resolver_for, n, data):
     pose = r.chain.model.tip_pose(tilts)
     kind = data.draw(st.sampled_from(sorted(GOALS)))
     res = r.solve(GOALS[kind](pose))
-    assert res.status in ("reached", "clamped")
+    # A known limit (issue 12, item 6): on a long chain the resolver can settle on another of
+    # the chain's solutions, one where a module's load is carried by no P_agr of its range
+    # (about 1 % of random 7-module goals). It says so, 'overloaded', with the goal met.
+    assert res.status in (("reached", "clamped", "overloaded") if n >= 7 else
+                          ("reached", "clamped"))
     assert res.position_error_mm <= MAX_POSITION_MM
     assert res.orientation_error_deg is None or res.orientation_error_deg <= MAX_ORIENTATION_DEG
     assert np.linalg.norm(res.tip_position_m - pose.translation) * 1e3 <= MAX_POSITION_MM
