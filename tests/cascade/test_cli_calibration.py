@@ -467,8 +467,11 @@ def test_ctrl_c_stops_cleanly_and_the_sweep_resumes(chain_1, tmp_path):
     import time
 
     out = tmp_path / "cloud.csv"
+    # Ctrl-C's default action in the child: a test run started as a background job has
+    # SIGINT ignored, which the child would inherit (Python then installs no handler).
     proc = _sweep_cli("--config", str(chain_1), "--module", "1", "--step-bar", "2.4",
-                      "--samples", "5", "-o", str(out), "--json")
+                      "--samples", "5", "-o", str(out), "--json",
+                      preexec=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 240
     while _rows(out) < 4 and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.02)
