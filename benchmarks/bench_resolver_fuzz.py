@@ -61,7 +61,10 @@ def fuzz_size(n: int, goals: int, budget_ms: float | None, seed: int,
                         clock=CLOCKS[clock])
     rng = np.random.default_rng(seed)
     budget_s = None if budget_ms is None else budget_ms * 1e-3
-    for _ in range(5):    # first-call costs (dispatch, OSQP set-up) are not the solver's
+    # First-call costs are not the solver's: dispatch, OSQP set-up, and each compiled
+    # kernel's load from Numba's cache on the first goal that takes its path (10-20 ms
+    # each; the first 5 goals left two of them in the timed goals).
+    for _ in range(100):
         resolver.solve(fuzz_goal(resolver, rng).goal, budget_s=budget_s)
     times_ms, cpu_ms, families, statuses = [], [], [], []
     violations = nans = 0

@@ -94,6 +94,10 @@ _LOAD_STALLS = 12
 # the merit test alone lets it creep until the iteration cap or the budget.
 _CREEP_FRACTION = 0.1
 _CREEP_WINDOW = 4
+# Weight of a new measurement in the running estimates of an iteration's cost.
+_COST_SMOOTHING = 0.2
+# An iteration longer than this says nothing of the next one's cost [s].
+_COST_OUTLIER_S = 0.05
 
 
 class InfeasibleStartError(CascadeError):
@@ -235,6 +239,14 @@ class Resolver:
         self._restart_below_rad = math.radians(cfg.restart_below_deg)
         self._frame_cache: dict[str, int] = {}
         self.reach = ReachBounds(chain)
+        #: Running estimates [s of :attr:`clock`] of one iteration and of its part outside
+        #: the QP solve, from the iterations of earlier solves. Under a budget, an iteration
+        #: is only started when its estimate fits in the time left, and the QP only gets
+        #: the time left after the rest of its iteration: the solve then ends within its
+        #: budget in the common case, not one iteration after it.
+        self.iteration_estimate_s = 0.0
+        self.overhead_estimate_s = 0.0
+        self._qp_time_s = 0.0
         # Buffers of a step (rewritten by every step).
         self._margin = np.empty((n, 3))
         self._violation = np.empty((n, 3))
@@ -438,6 +450,10 @@ class Resolver:
             budget_s: Time budget [s] (``None``: none). The solve returns within it plus
                 one iteration: if the goal is not met by then, with status ``timed_out``
                 and the best iterate found (feasible like every iterate) and its residual.
+                Once earlier solves have measured an iteration's cost
+                (:attr:`iteration_estimate_s`), an iteration after the first is only
+                started when it fits in the time left, and the QP gets what the rest of its
+                iteration leaves: the solve then ends within the budget itself.
 
         Returns:
             The targets, predicted pressures, residual, iteration count, time and status.
@@ -487,6 +503,7 @@ class Resolver:
         stiffness_floor = self._stiffness_lower_bar
         goal_weights: np.ndarray | None = None
         max_iter = self.settings.max_iterations
+        iteration_started_s: float | None = None
         while True:
             q, pose, jac6 = self._kinematics(current.tilts, frame)
             term = goal.error_term(pose, jac6)
@@ -534,7 +551,13 @@ class Resolver:
                     carried = _LocalMinimum(merit, current, pos_err, ori_err, stiffness_floor)
             stuck = (load_ok and (stalls >= 4 or (not met and progress.creeping()))) \
                 or damping.exhausted or load_stalls >= _LOAD_STALLS
-            out_of_time = self.clock() >= deadline_s
+            now_s = self.clock()
+            if iteration_started_s is not None:   # one whole iteration since the last check
+                self._learn_iteration_cost(now_s - iteration_started_s)
+                iteration_started_s = None
+            # The first iteration of a solve always runs (the budget's "plus one iteration").
+            out_of_time = now_s >= deadline_s or (
+                iterations > 0 and now_s + self.iteration_estimate_s >= deadline_s)
             if (load_ok and met) or iterations >= max_iter or stuck:
                 near = self._near(pos_err, ori_err) or (
                     best is not None and self._near(best.position_error_m,
@@ -563,13 +586,16 @@ class Resolver:
                 timed_out = True
                 break
             iterations += 1
+            iteration_started_s, self._qp_time_s = now_s, 0.0
             if damping.mu is None:
                 damping.start(term.jacobian * row_weights[:, None])
             linearised = GoalLinearisation(np.ascontiguousarray(term.jacobian), row_weights,
                                            term.error)
             if load_stalls:
                 linearised = self._with_load_relief(linearised, current, minimum, load_stalls)
-            step = self._step(current, linearised, stiffness_floor, damping.mu, deadline_s)
+            # The QP gets the time the rest of the iteration leaves.
+            qp_deadline_s = deadline_s - self.overhead_estimate_s
+            step = self._step(current, linearised, stiffness_floor, damping.mu, qp_deadline_s)
             if step is None and not load_ok:
                 # The load minimum raised the P_agr floor where the bellows band leaves no
                 # step that meets it (tilts the load cannot be carried at): step from the
@@ -577,7 +603,7 @@ class Resolver:
                 # and P_agr towards the floor as far as the band allows.
                 step = self._step(current, linearised,
                                   np.minimum(stiffness_floor, current.stiffness), damping.mu,
-                                  deadline_s)
+                                  qp_deadline_s)
                 load_stalls += 1
             if step is None:
                 failures += 1
@@ -686,7 +712,9 @@ class Resolver:
         for tightenings in range(_TIGHTENINGS + 1):
             if tightenings:
                 qp.refill_bounds(start, self._limits)
+            solve_started_s = self.clock()
             solution = qp.solve(deadline_s)
+            self._qp_time_s += self.clock() - solve_started_s
             if not solution.ok:
                 return None
             # Clip into the boxes and check every pressure against the model in one pass.
@@ -696,7 +724,7 @@ class Resolver:
                 # The linearisation let these pressures slip out: tighten their rows.
                 margin += np.where(violation > 0.0, violation * 1.5 + 1e-6, 0.0)
             else:   # out of tightenings or of time: halve the step until feasible
-                proposal = self._backtrack(iterate, proposal)
+                proposal = self._backtrack(iterate, proposal, deadline_s)
                 break
         dq = (proposal.tilts - iterate.tilts).reshape(-1)
         # Merit decrease the undamped Gauss-Newton model predicts for the taken step
@@ -706,10 +734,15 @@ class Resolver:
                            - (added - self._posture_weight_squared) * (dq @ dq))
         return proposal, predicted
 
-    def _backtrack(self, iterate: _Iterate, proposal: _Iterate) -> _Iterate:
-        """Halve the step from feasible ``iterate`` towards ``proposal`` until feasible."""
+    def _backtrack(self, iterate: _Iterate, proposal: _Iterate, deadline_s: float) -> _Iterate:
+        """Halve the step from feasible ``iterate`` towards ``proposal`` until feasible.
+
+        Past ``deadline_s`` (of :attr:`clock`) the zero step (``iterate`` itself) is taken.
+        """
         alpha = 0.5
         for _ in range(30):
+            if self.clock() >= deadline_s:
+                break
             trial = _Iterate(iterate.tilts + alpha * (proposal.tilts - iterate.tilts),
                              iterate.stiffness + alpha * (proposal.stiffness
                                                           - iterate.stiffness))
@@ -719,6 +752,17 @@ class Resolver:
                 return trial
             alpha *= 0.5
         return _Iterate(iterate.tilts.copy(), iterate.stiffness.copy())
+
+    def _learn_iteration_cost(self, elapsed_s: float) -> None:
+        """Update the running estimates with one iteration's cost [s of :attr:`clock`]."""
+        if elapsed_s > _COST_OUTLIER_S:   # a first call's compile, or a preempted thread
+            return
+        overhead_s = max(elapsed_s - self._qp_time_s, 0.0)
+        if self.iteration_estimate_s == 0.0:   # the first measurement
+            self.iteration_estimate_s, self.overhead_estimate_s = elapsed_s, overhead_s
+            return
+        self.iteration_estimate_s += _COST_SMOOTHING * (elapsed_s - self.iteration_estimate_s)
+        self.overhead_estimate_s += _COST_SMOOTHING * (overhead_s - self.overhead_estimate_s)
 
     def _result(self, outcome: _Outcome) -> ResolverResult:
         it = outcome.iterate

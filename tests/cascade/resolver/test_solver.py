@@ -10,9 +10,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from pneutrunk.cascade.config import ChainConfig
 from pneutrunk.cascade.goals import AxisGoal, GoalError, PoseGoal, PositionGoal
+from pneutrunk.cascade.model import build_chain
 from pneutrunk.cascade.resolver.limits import check_targets, sample_feasible_targets
-from pneutrunk.cascade.resolver.solver import STATUSES
+from pneutrunk.cascade.resolver.solver import STATUSES, Resolver
 
 FAST = settings(max_examples=8, deadline=None, derandomize=True)
 MAX_POSITION_MM = 0.1
@@ -328,6 +330,39 @@ def test_a_budget_stops_a_long_solve_at_its_best_feasible_iterate(resolver_for):
                                  - np.asarray(goal.position_m))
     assert cut.position_error_m <= start_error
     assert check_targets(r, cut.tilts_rad, cut.stiffness_bar).ok()
+
+
+class _TickingClock:
+    """A clock that advances a fixed step at every reading: iterations cost "time" in
+    proportion to the clock readings they make, the same on every machine."""
+
+    def __init__(self, step_s: float) -> None:
+        self.now_s, self.step_s = 0.0, step_s
+
+    def __call__(self) -> float:
+        self.now_s += self.step_s
+        return self.now_s
+
+
+@pytest.mark.parametrize("budget_s", [2e-3, 5e-3])
+def test_a_budget_is_kept_once_the_iteration_cost_is_known(budget_s):
+    """After a first solve has measured what an iteration costs, a long budgeted solve
+    only starts an iteration that fits: it ends within its budget, not one iteration after
+    it, and still at a feasible iterate."""
+    clock = _TickingClock(1e-4)
+    r = Resolver(build_chain(ChainConfig(name="t3", module_count=3)), clock=clock)
+    tilts, _ = sample_feasible_targets(r, fractions=np.full((3, 2), 1.0))
+    pose = r.chain.model.tip_pose(tilts)
+    r.solve(PositionGoal(tuple(pose.translation)))          # learns the iteration cost
+    assert r.iteration_estimate_s > 0.0
+    off = PositionGoal(tuple(pose.translation + 0.004 * pose.translation
+                             / np.linalg.norm(pose.translation)))
+    started_s = clock.now_s
+    res = r.solve(off, budget_s=budget_s)
+    assert res.status == "timed_out" and res.iterations > 1
+    # The solve's first reading starts its budget: one step after started_s.
+    assert clock.now_s - started_s <= budget_s + clock.step_s * (1.0 + 1e-9)
+    assert check_targets(r, res.tilts_rad, res.stiffness_bar).ok()
 
 
 @pytest.mark.parametrize("budget", [0.0, -1.0, math.nan, math.inf])
