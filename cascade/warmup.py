@@ -104,14 +104,26 @@ def late_kernel_arguments() -> tuple[tuple[Callable, tuple], ...]:
         output_arrays,
     )
     from pneutrunk.modules.kinematics import GEOMETRY_DTYPE
-    from pneutrunk.modules.physics.forces import REGULATOR_DTYPE, integrate, regulator_step
+    from pneutrunk.modules.physics.bellows import BELLOWS_DTYPE
+    from pneutrunk.modules.physics.forces import (
+        BELLOWS_STATE_DTYPE,
+        JOINT_DTYPE,
+        MOTION_DTYPE,
+        REGULATOR_DTYPE,
+        RELAXATION_DTYPE,
+        twin_step_to_forces,
+    )
 
     tilt_deg = (0.0, 0.0)
     step = (0.01, 0.0, 0.0)  # (dt_s, gain, drop_bar)
     ffvi = (tilt_deg, tilt_deg, step, np.zeros((3, 6)), np.zeros(1, GEOMETRY_DTYPE),
             np.zeros(1, CONFIG_DTYPE), np.zeros(1, STATE_DTYPE), output_arrays())
-    regulator = (np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(1, REGULATOR_DTYPE))
-    motion = (np.zeros(2), np.zeros(2), np.zeros(2), 1e-3)  # q, v, a, dt_s
+    plant = (np.zeros(1, GEOMETRY_DTYPE), np.zeros(1, BELLOWS_DTYPE), np.zeros(1, JOINT_DTYPE),
+             np.zeros(1, REGULATOR_DTYPE), np.zeros(1, RELAXATION_DTYPE))
+    chain_state = (np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2),  # q, v, a, tau
+                   np.zeros((1, 2), dtype=np.int64), np.zeros((1, 3)), np.zeros(1, MOTION_DTYPE),
+                   np.zeros((1, 3), BELLOWS_STATE_DTYPE))
+    twin = (plant, np.zeros((1, 3)), chain_state, 1e-3, True)  # setpoints, dt_s, integrate
     n = 1  # the types do not depend on the module count
     qp = qp_views(np.zeros(qp_buffer_size(n)), n)
     step_args = (np.zeros(n, FEEDFORWARD_DTYPE),
@@ -123,7 +135,7 @@ def late_kernel_arguments() -> tuple[tuple[Callable, tuple], ...]:
     # The active-set iteration and, compiled within it, the refinement it calls.
     active_set = (qp, 5, np.zeros(3 * n), np.zeros(6 * n))  # rounds, x, multipliers
     return ((prepare_step, step_args), (active_set_iteration, active_set), (ffvi_step, ffvi),
-            (regulator_step, regulator), (integrate, motion))
+            (twin_step_to_forces, twin))
 
 
 def compile_late_kernels() -> None:

@@ -28,6 +28,7 @@ from pneutrunk.modules.physics.forces import (
     chain_records,
     integrate,
     relaxation_records,
+    twin_step_to_forces,
 )
 from pneutrunk.modules.physics.multibody import ChainModel
 from pneutrunk.modules.physics.regulator import RegulatorBank
@@ -135,15 +136,12 @@ class ChainDynamics:
         self.regulators = RegulatorBank([p.regulator for p in chain.profiles])
         n = chain.module_count
         self._idx = chain.tilt_q_index
-        self._flat_idx = chain.tilt_q_index.reshape(-1)
         self._creep_relaxation = relaxation_records(chain.profiles, self.dt_s)
         self._motion = np.zeros(n, dtype=MOTION_DTYPE)
-        # Field views made once: the step writes through them at 1 kHz.
-        self._tilt_view = self._motion["tilt_rad"]
-        self._rate_view = self._motion["rate_rad_s"]
-        self._torque_view = self._motion["torque_nm"]
         self._bellows_state = np.zeros((n, 3), dtype=BELLOWS_STATE_DTYPE)
         self._tau = np.zeros(self.model.nv)
+        self._acceleration = np.zeros(self.model.nv)
+        self._tilt_index = np.ascontiguousarray(chain.tilt_q_index, dtype=np.int64)
         self.setpoint_bar = np.zeros((n, 3))
         self._wrenches: tuple[tuple[int, int, ExternalWrench], ...] = ()
         self.reset()
@@ -268,23 +266,28 @@ class ChainDynamics:
             FloatingPointError: If the state became non-finite (a diverged simulation).
         """
         dt = self.dt_s
-        idx = self._flat_idx
         model, data = self.model, self.data
-        tilt_idx, tau = self._idx, self._tau
-        tilts, rates, torques = self._tilt_view, self._rate_view, self._torque_view
-        forces, regulators, motion = self.forces, self.regulators, self._motion
-        state, relaxation = self._bellows_state, self._creep_relaxation
-        for _ in range(steps):
-            regulators.step(self.setpoint_bar, dt)
-            tilts[...] = self.q[tilt_idx]
-            rates[...] = self.v[tilt_idx]
-            forces.torques(motion, regulators.pressure_bar, state, relaxation, True)
-            tau[idx] = torques.reshape(-1)
+        q, v, tau, regulators = self.q, self.v, self._tau, self.regulators
+        forces = self.forces
+        plant = (forces.geometry, forces.bellows, forces.joints, regulators.per_step(dt),
+                 self._creep_relaxation)
+        delayed = regulators.has_dead_time
+        # Everything but aba in one compiled call per step; the integration of a step's
+        # accelerations is done at the start of the next call (and once after the loop).
+        acceleration = self._acceleration
+        chain_state = (q, v, acceleration, tau, self._tilt_index, regulators.pressure_bar,
+                       self._motion, self._bellows_state)
+        acting = self.setpoint_bar
+        for k in range(steps):
+            if delayed:
+                acting = regulators.acting_setpoint(self.setpoint_bar, dt)
+            twin_step_to_forces(plant, acting, chain_state, dt, k > 0)
             if self._wrenches:
-                a = pin.aba(model, data, self.q, self.v, tau, self._external_forces())
+                acceleration[:] = pin.aba(model, data, q, v, tau, self._external_forces())
             else:
-                a = pin.aba(model, data, self.q, self.v, tau)
-            integrate(self.q, self.v, a, dt)  # revolute joints: q lives in R^n
+                acceleration[:] = pin.aba(model, data, q, v, tau)
+        if steps > 0:
+            integrate(q, v, acceleration, dt)  # revolute joints: q lives in R^n
         self.time_s += steps * dt
         if not (np.all(np.isfinite(self.q)) and np.all(np.isfinite(self.v))):
             raise FloatingPointError("chain dynamics diverged (non-finite state)")

@@ -22,6 +22,7 @@ from collections.abc import Sequence
 
 import numpy as np
 from numba import njit
+from numba.extending import register_jitable
 
 from pneutrunk.modules.kinematics import bellows_length_and_jacobian, geometry_records
 from pneutrunk.modules.physics.bellows import (
@@ -127,9 +128,9 @@ def regulator_records(params: Sequence[RegulatorParams], dt_s: float) -> np.ndar
     return out
 
 
-@njit(cache=True)
-def bellows_torques(geometry, bellows, joints, motion, pressure_bar, state, creep_relaxation,
-                    update_state):  # pragma: no cover - compiled
+@register_jitable
+def module_torques(geometry, bellows, joints, motion, pressure_bar, state, creep_relaxation,
+                   update_state):  # pragma: no cover - compiled
     """Joint torques of every module from its bellows and joint elements.
 
     Args:
@@ -197,7 +198,15 @@ def bellows_torques(geometry, bellows, joints, motion, pressure_bar, state, cree
 
 
 @njit(cache=True)
-def regulator_step(setpoint_bar, pressure_bar, regulators):  # pragma: no cover - compiled
+def bellows_torques(geometry, bellows, joints, motion, pressure_bar, state, creep_relaxation,
+                    update_state):  # pragma: no cover - compiled
+    """:func:`module_torques` called from Python (the statics; the twin's step has its own)."""
+    module_torques(geometry, bellows, joints, motion, pressure_bar, state, creep_relaxation,
+                   update_state)
+
+
+@register_jitable
+def regulate(setpoint_bar, pressure_bar, regulators):  # pragma: no cover - compiled
     """Rate-limited first-order lag of every regulator, in place.
 
     Args:
@@ -218,8 +227,58 @@ def regulator_step(setpoint_bar, pressure_bar, regulators):  # pragma: no cover 
 
 
 @njit(cache=True)
-def integrate(q, v, a, dt):  # pragma: no cover - compiled
-    """Semi-implicit Euler for revolute joints, in place."""
-    for j in range(q.shape[0]):
-        v[j] += dt * a[j]
-        q[j] += dt * v[j]
+def regulator_step(setpoint_bar, pressure_bar, regulators):  # pragma: no cover - compiled
+    """:func:`regulate` called from Python (a bank outside the chain twin's step)."""
+    regulate(setpoint_bar, pressure_bar, regulators)
+
+
+@register_jitable
+def integrate(q, v, a, dt):
+    """Semi-implicit Euler for revolute joints, in place (compiled or on NumPy arrays)."""
+    v += dt * a
+    q += dt * v
+
+
+@njit(cache=True)
+def twin_step_to_forces(plant, setpoint_bar, chain_state, dt_s,
+                        integrate_first):  # pragma: no cover - compiled
+    """One twin step up to Pinocchio's ``aba``: all of it that is not rigid-body dynamics.
+
+    In order: the semi-implicit Euler step of the previous step's accelerations (when
+    ``integrate_first``), the regulators' lag towards ``setpoint_bar``, the tilts and rates
+    read from ``q`` and ``v``, every module's joint torques (:func:`module_torques`, states
+    updated) written into ``tau``. One compiled call per 1 kHz step instead of four, each
+    with its NumPy glue (a 10-module step spent about 12 us of thread CPU around ``aba``
+    in them, load 6).
+
+    Args:
+        plant: Tuple ``(geometry, bellows, joints, regulators, creep_relaxation)`` of the
+            chain's ``(N,)`` records (:data:`~pneutrunk.modules.kinematics.GEOMETRY_DTYPE`,
+            :data:`~pneutrunk.modules.physics.bellows.BELLOWS_DTYPE`, :data:`JOINT_DTYPE`,
+            :data:`REGULATOR_DTYPE`, :data:`RELAXATION_DTYPE`).
+        setpoint_bar: ``(N, 3)`` setpoints the regulators act on (after any dead time)
+            [bar].
+        chain_state: Tuple ``(q, v, acceleration, tau, tilt_index, pressure_bar, motion,
+            bellows_state)``: Pinocchio's ``q``, ``v``, the last ``aba`` result and the
+            torque vector ``(nv,)``; ``tilt_index`` ``(N, 2)`` int64, the ``q`` index of
+            each module's ``(alpha_x, alpha_y)``; pressures ``(N, 3)`` [bar];
+            :data:`MOTION_DTYPE` ``(N,)`` and :data:`BELLOWS_STATE_DTYPE` ``(N, 3)``
+            records. All updated in place.
+        dt_s: Integration step [s].
+        integrate_first: Apply the previous step's ``acceleration`` first.
+    """
+    geometry, bellows, joints, regulators, creep_relaxation = plant
+    q, v, acceleration, tau, tilt_index, pressure_bar, motion, bellows_state = chain_state
+    if integrate_first:
+        integrate(q, v, acceleration, dt_s)
+    regulate(setpoint_bar, pressure_bar, regulators)
+    for m in range(motion.shape[0]):
+        for axis in range(2):
+            j = tilt_index[m, axis]
+            motion[m].tilt_rad[axis] = q[j]
+            motion[m].rate_rad_s[axis] = v[j]
+    module_torques(geometry, bellows, joints, motion, pressure_bar, bellows_state,
+                   creep_relaxation, True)
+    for m in range(motion.shape[0]):
+        for axis in range(2):
+            tau[tilt_index[m, axis]] = motion[m].torque_nm[axis]

@@ -60,15 +60,44 @@ class RegulatorBank:
         Returns:
             The new pressures ``(N, 3)`` [bar] (the internal array; do not modify).
         """
+        regulator_step(self.acting_setpoint(setpoint_bar, dt_s), self.pressure_bar,
+                       self._per_step)
+        return self.pressure_bar
+
+    def acting_setpoint(self, setpoint_bar: np.ndarray, dt_s: float) -> np.ndarray:
+        """Feed this step's setpoints into the dead time; the ones that act now ``(N, 3)``.
+
+        For a caller that runs the lag itself (the chain twin's compiled step, on
+        :attr:`per_step` records): exactly one call per step, as :meth:`step` makes.
+
+        Args:
+            setpoint_bar: Commanded pressures, shape ``(N, 3)`` [bar].
+            dt_s: Step [s].
+
+        Returns:
+            ``setpoint_bar`` itself without dead time, else the delayed setpoints (the
+            internal array; do not modify).
+        """
         self._factors(dt_s)
         if len(self._in_flight) == 1:
-            regulator_step(setpoint_bar, self.pressure_bar, self._per_step)
-            return self.pressure_bar
+            return setpoint_bar
         depth = len(self._in_flight)
         self._in_flight[self._head] = setpoint_bar
         rows = (self._head - self._delay_steps) % depth
         for m, row in enumerate(rows):
             self._delayed[m] = self._in_flight[row, m]
         self._head = (self._head + 1) % depth
-        regulator_step(self._delayed, self.pressure_bar, self._per_step)
-        return self.pressure_bar
+        return self._delayed
+
+    @property
+    def has_dead_time(self) -> bool:
+        """Whether any regulator delays its setpoints by a step or more (at the last step)."""
+        return len(self._in_flight) > 1
+
+    def per_step(self, dt_s: float) -> np.ndarray:
+        """The lag's records at step ``dt_s`` [s] (the array it reads; do not modify).
+
+        One :data:`~pneutrunk.modules.physics.forces.REGULATOR_DTYPE` record per module.
+        """
+        self._factors(dt_s)
+        return self._per_step
