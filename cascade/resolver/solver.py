@@ -10,6 +10,11 @@ stiffness. Constraints: the calibrated tilt range, step bounds, the model's ``P_
 the load-dependent minimum ``P_agr`` (:mod:`pneutrunk.cascade.resolver.load`) and every bellows
 pressure inside its band through the linearised model.
 
+A goal met where some module's load is carried by no ``P_agr`` of its range is not the end
+of the search: the chain is redundant, so the search goes on with that module's excess
+gravity torque as extra error rows (Pinocchio's generalised gravity and its derivatives)
+until a solution carries every load with the goal met, or gives up and keeps the met one.
+
 Every accepted iterate is checked against the feed-forward model itself: a pressure that
 the linearisation let slip out tightens that row and the QP is solved again; if that does
 not help, the step is halved. The returned targets therefore never violate a tilt limit, a
@@ -19,11 +24,11 @@ Status (:data:`STATUSES`): ``reached`` (the goal is met within the configured to
 every module runs at its requested stiffness), ``clamped`` (met, but limits moved at least
 one module's stiffness away from the request: the load rule, the ``P_agr`` range or the
 pressure band), ``overloaded`` (met, but at least one module's load is carried by no
-``P_agr`` of its model's range within the sag limit: it is held at the top of its range and
-the closed loop may sag there), ``unreachable`` (not met; the targets are the closest
-feasible ones found and the residual says how far off they are), ``timed_out`` (the time
-budget of the call ran out first; the targets are the best feasible iterate so far, with
-its residual).
+``P_agr`` of its model's range within the sag limit, and the relief found no solution that
+carries it: it is held at the top of its range and the closed loop may sag there),
+``unreachable`` (not met; the targets are the closest feasible ones found and the residual
+says how far off they are), ``timed_out`` (the time budget of the call ran out first; the
+targets are the best feasible iterate so far, with its residual).
 
 Example::
 
@@ -94,6 +99,15 @@ _LOAD_STALLS = 12
 # the merit test alone lets it creep until the iteration cap or the budget.
 _CREEP_FRACTION = 0.1
 _CREEP_WINDOW = 4
+# Relief of an overloaded solution: when the goal is met at tilts where some module's load is
+# carried by no P_agr of its range, the search goes on with that module's gravity torque in
+# the cost at this weight [1/(N m)] (the goal weighs 1/m): the chain's redundancy then moves
+# it towards a solution that carries its load, the goal held. At most this many iterations;
+# if none is found, the met, overloaded solution is returned.
+_RELIEF_PER_NM = 3e-3
+# The torque the relief aims at: what gives this fraction of the sag limit at the top level.
+_RELIEF_SAG_FRACTION = 0.95
+_RELIEF_ITERATIONS = 30
 # Weight of a new measurement in the running estimates of an iteration's cost.
 _COST_SMOOTHING = 0.2
 # An iteration longer than this says nothing of the next one's cost [s].
@@ -504,15 +518,24 @@ class Resolver:
         goal_weights: np.ndarray | None = None
         max_iter = self.settings.max_iterations
         iteration_started_s: float | None = None
+        # The relief of an overloaded solution (see _RELIEF_PER_NM): the modules relieved,
+        # the met solution to fall back on, and the iterations spent.
+        relieved: np.ndarray | None = None
+        fallback: _LocalMinimum | None = None
+        relief_iterations = 0
         while True:
             q, pose, jac6 = self._kinematics(current.tilts, frame)
             term = goal.error_term(pose, jac6)
+            if relieved is not None:
+                term = self._with_torque_relief(term, q, relieved)
             if warm:   # the first iterate is the start: is it near the goal?
                 warm = False
                 if self._near(term.position_error_m, term.orientation_error_rad):
                     allowed_restarts = 0
             if goal_weights is None or goal_weights.size != term.error.size:
                 goal_weights = self._weights(goal, term.row_is_position)
+                if relieved is not None:   # the torque rows come last
+                    goal_weights[-2 * relieved.size:] = _RELIEF_PER_NM
             row_weights = goal_weights
             weighted_error = row_weights * term.error
             merit = self._merit(weighted_error, current.tilts)
@@ -558,7 +581,28 @@ class Resolver:
             # The first iteration of a solve always runs (the budget's "plus one iteration").
             out_of_time = now_s >= deadline_s or (
                 iterations > 0 and now_s + self.iteration_estimate_s >= deadline_s)
-            if (load_ok and met) or iterations >= max_iter or stuck:
+            overloaded = load_ok and met and bool(np.isinf(minimum).any())
+            if overloaded and relieved is None and not out_of_time and iterations < max_iter:
+                # Met, but a module's load is carried nowhere in its range: look for
+                # another of the chain's solutions, with that module's torque in the cost.
+                relieved = np.flatnonzero(np.isinf(minimum))
+                fallback = _LocalMinimum(merit, _Iterate(current.tilts.copy(),
+                                                         current.stiffness.copy()),
+                                         pos_err, ori_err, stiffness_floor)
+                goal_weights, taken, stalls, run_best = None, None, 0, math.inf
+                damping = LevenbergMarquardt(self._damping)
+                progress.reset()
+                continue
+            if relieved is not None:
+                # No creep test: the relief moves the tip off the goal before the goal pulls
+                # it back, so the best residual of the run does not improve meanwhile.
+                relief_stuck = damping.exhausted or load_stalls >= _LOAD_STALLS or (
+                    load_ok and stalls >= 4)
+                if (load_ok and met and not overloaded) or relief_stuck or out_of_time \
+                        or relief_iterations >= _RELIEF_ITERATIONS or iterations >= max_iter:
+                    break
+                relief_iterations += 1
+            elif (load_ok and met) or iterations >= max_iter or stuck:
                 near = self._near(pos_err, ori_err) or (
                     best is not None and self._near(best.position_error_m,
                                                     best.orientation_error_rad))
@@ -621,6 +665,13 @@ class Resolver:
                                pose.copy(), not load_ok)
             current = proposal
         met = met and load_ok
+        if relieved is not None and fallback is not None and not (
+                met and not np.isinf(last_minimum[1]).any()):
+            # No carried solution found: the met, overloaded one stands.
+            current, pos_err, ori_err, merit = fallback.iterate, fallback.position_error_m, \
+                fallback.orientation_error_rad, fallback.merit
+            stiffness_floor, met, carried, best = fallback.stiffness_floor_bar, True, None, None
+            last_minimum = (None, None)
         if not load_ok and carried is not None:
             current, pos_err, ori_err, merit = carried.iterate, carried.position_error_m, \
                 carried.orientation_error_rad, carried.merit
@@ -662,6 +713,35 @@ class Resolver:
             np.ascontiguousarray(np.vstack((goal.jacobian, rows))),
             np.r_[goal.row_weights, np.full(columns.size, weight)],
             np.r_[goal.error, -current.tilts.reshape(-1)[columns]])
+
+    def _with_torque_relief(self, term: ErrorTerm, q: np.ndarray,
+                            modules: np.ndarray) -> ErrorTerm:
+        """The goal's error term plus the excess gravity torque of ``modules`` as error rows.
+
+        A module's excess is the part of its torque ``tau_k`` [N m] beyond what its
+        stiffest level carries within :data:`_RELIEF_SAG_FRACTION` of the sag limit (the sag
+        scales with the torque): ``tau_k (1 - min(1, f s_max / s_top))``, zero once carried.
+        Its Jacobian is ``-dtau_k/dalpha`` (Pinocchio's
+        ``computeGeneralizedGravityDerivatives``), the target held fixed; the rows are
+        weighted by :data:`_RELIEF_PER_NM`. Goal and relief can then both be met exactly, in
+        the chain's redundancy.
+        """
+        model, data = self._model, self._data
+        tau = pin.computeGeneralizedGravity(model, data, q)
+        dtau_dq = pin.computeGeneralizedGravityDerivatives(model, data, q)
+        tilts = q[self._q_of_tilt].reshape(self.module_count, 2)
+        sag_at_top = self.load.sag_rad(tilts, q)[modules, -1]
+        kept = np.minimum(1.0, _RELIEF_SAG_FRACTION * self.load.max_sag_rad
+                          / np.maximum(sag_at_top, 1e-300))
+        rows = self.chain.model.tilt_q_index[modules].reshape(-1)
+        jacobian = -dtau_dq[rows][:, self._q_of_tilt]
+        excess = tau[rows] * np.repeat(1.0 - kept, 2)
+        return ErrorTerm(error=np.r_[term.error, excess],
+                         jacobian=np.vstack((term.jacobian, jacobian)),
+                         row_is_position=np.r_[term.row_is_position,
+                                               np.zeros(rows.size, dtype=bool)],
+                         position_error_m=term.position_error_m,
+                         orientation_error_rad=term.orientation_error_rad)
 
     def _near(self, position_error_m: float, orientation_error_rad: float | None) -> bool:
         """Whether a residual is small enough for a restart to be worth it."""

@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from pneutrunk.cascade.config import ChainConfig
 from pneutrunk.cascade.goals import AxisGoal, GoalError, PoseGoal, PositionGoal
 from pneutrunk.cascade.model import build_chain
+from pneutrunk.cascade.resolver import solver as solver_module
 from pneutrunk.cascade.resolver.limits import check_targets, sample_feasible_targets
 from pneutrunk.cascade.resolver.solver import STATUSES, Resolver
 
@@ -151,14 +152,42 @@ def test_reachable_goals_are_resolved(resolver_for, n, data):
     pose = r.chain.model.tip_pose(tilts)
     kind = data.draw(st.sampled_from(sorted(GOALS)))
     res = r.solve(GOALS[kind](pose))
-    # A known limit (issue 12, item 6): on a long chain the resolver can settle on another of
-    # the chain's solutions, one where a module's load is carried by no P_agr of its range
-    # (about 1 % of random 7-module goals). It says so, 'overloaded', with the goal met.
-    assert res.status in (("reached", "clamped", "overloaded") if n >= 7 else
-                          ("reached", "clamped"))
+    assert res.status in ("reached", "clamped")
     assert res.position_error_mm <= MAX_POSITION_MM
     assert res.orientation_error_deg is None or res.orientation_error_deg <= MAX_ORIENTATION_DEG
     assert np.linalg.norm(res.tip_position_m - pose.translation) * 1e3 <= MAX_POSITION_MM
+    assert check_targets(r, res.tilts_rad, res.stiffness_bar).ok()
+
+
+# Tip poses of 7-module targets whose first solution found overloads a module (found by a
+# seeded search; without the relief each one ends 'overloaded').
+_OVERLOADING_FRACTIONS = {
+    "a": [[-0.1, -0.4], [0.5, -0.9], [-0.9, -0.2], [-0.5, 0.7], [0.5, 0.1], [0.3, 0.4],
+          [0.6, 0.9]],
+    "b": [[-0.7, -1.0], [0.7, 0.4], [0.5, -0.4], [-0.2, -0.6], [0.2, 0.7], [0.6, 0.9],
+          [-0.5, 0.4]],
+}
+
+
+@pytest.mark.parametrize("case", sorted(_OVERLOADING_FRACTIONS))
+def test_a_met_but_overloaded_solution_is_relieved_to_one_that_carries_its_load(
+        resolver_for, monkeypatch, case):
+    """On the PneuTrunk's 7 modules the first solution of a pose goal can hold a module
+    where no P_agr of its range carries its load; the relief finds another solution of the
+    redundant chain with the goal still met and every load carried."""
+    r = resolver_for(7)
+    tilts, _ = sample_feasible_targets(r, fractions=np.array(_OVERLOADING_FRACTIONS[case]))
+    goal = PoseGoal.from_se3(r.chain.model.tip_pose(tilts))
+    monkeypatch.setattr(solver_module, "_RELIEF_ITERATIONS", 0)
+    unrelieved = r.solve(goal)
+    assert unrelieved.status == "overloaded" and unrelieved.overloaded_modules
+    monkeypatch.undo()
+    res = r.solve(goal)
+    assert res.status in ("reached", "clamped")
+    assert res.position_error_mm <= MAX_POSITION_MM
+    assert res.orientation_error_deg <= MAX_ORIENTATION_DEG
+    assert np.all(np.isfinite(res.min_stiffness_bar))
+    assert np.all(res.stiffness_bar >= res.min_stiffness_bar - 1e-3)
     assert check_targets(r, res.tilts_rad, res.stiffness_bar).ok()
 
 
