@@ -123,7 +123,7 @@ def late_kernel_arguments() -> tuple[tuple[Callable, tuple], ...]:
     chain_state = (np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2),  # q, v, a, tau
                    np.zeros((1, 2), dtype=np.int64), np.zeros((1, 3)), np.zeros(1, MOTION_DTYPE),
                    np.zeros((1, 3), BELLOWS_STATE_DTYPE))
-    twin = (plant, np.zeros((1, 3)), chain_state, 1e-3, True)  # setpoints, dt_s, integrate
+    twin = (plant, np.zeros((1, 3)), chain_state, 1e-3, True, True)  # setpoints, dt_s, flags
     n = 1  # the types do not depend on the module count
     qp = qp_views(np.zeros(qp_buffer_size(n)), n)
     step_args = (np.zeros(n, FEEDFORWARD_DTYPE),

@@ -127,7 +127,9 @@ def ffvi_step(reference_deg, measured_deg, step, surface, geometry, config, stat
                 return INFEASIBLE  # a NaN is infeasible too
     # The length error at the reference, and the one integrated: against the expected
     # response when filtered, else against the reference.
-    increments = np.empty(3)
+    # The increments live in the integral's output until it is written at the end: no
+    # array allocated inside the kernel (NRT's allocation costs 0.3 s of its compile).
+    increments = integral_out
     for b in range(3):
         l_meas = _length(module, b, mx, my)
         length_error[b] = _length(module, b, rx, ry) - l_meas

@@ -26,7 +26,6 @@ from pneutrunk.modules.physics.forces import (
     RELAXATION_DTYPE,
     bellows_torques,
     chain_records,
-    integrate,
     relaxation_records,
     twin_step_to_forces,
 )
@@ -281,13 +280,13 @@ class ChainDynamics:
         for k in range(steps):
             if delayed:
                 acting = regulators.acting_setpoint(self.setpoint_bar, dt)
-            twin_step_to_forces(plant, acting, chain_state, dt, k > 0)
+            twin_step_to_forces(plant, acting, chain_state, dt, k > 0, True)
             if self._wrenches:
                 acceleration[:] = pin.aba(model, data, q, v, tau, self._external_forces())
             else:
                 acceleration[:] = pin.aba(model, data, q, v, tau)
-        if steps > 0:
-            integrate(q, v, acceleration, dt)  # revolute joints: q lives in R^n
+        if steps > 0:  # the last step's integration
+            twin_step_to_forces(plant, acting, chain_state, dt, True, False)
         self.time_s += steps * dt
         if not (np.all(np.isfinite(self.q)) and np.all(np.isfinite(self.v))):
             raise FloatingPointError("chain dynamics diverged (non-finite state)")

@@ -233,15 +233,19 @@ def regulator_step(setpoint_bar, pressure_bar, regulators):  # pragma: no cover 
 
 
 @register_jitable
-def integrate(q, v, a, dt):
-    """Semi-implicit Euler for revolute joints, in place (compiled or on NumPy arrays)."""
-    v += dt * a
-    q += dt * v
+def integrate(q, v, a, dt):  # pragma: no cover - compiled
+    """Semi-implicit Euler for revolute joints, in place.
+
+    A loop, not ``v += dt * a``: an array expression costs 0.9 s more of compile.
+    """
+    for j in range(q.shape[0]):
+        v[j] += dt * a[j]
+        q[j] += dt * v[j]
 
 
 @njit(cache=True)
-def twin_step_to_forces(plant, setpoint_bar, chain_state, dt_s,
-                        integrate_first):  # pragma: no cover - compiled
+def twin_step_to_forces(plant, setpoint_bar, chain_state, dt_s, integrate_first,
+                        forces):  # pragma: no cover - compiled
     """One twin step up to Pinocchio's ``aba``: all of it that is not rigid-body dynamics.
 
     In order: the semi-implicit Euler step of the previous step's accelerations (when
@@ -266,11 +270,15 @@ def twin_step_to_forces(plant, setpoint_bar, chain_state, dt_s,
             records. All updated in place.
         dt_s: Integration step [s].
         integrate_first: Apply the previous step's ``acceleration`` first.
+        forces: Go on after that with the regulators and the torques (``False``: the
+            integration alone, to end a series of steps).
     """
     geometry, bellows, joints, regulators, creep_relaxation = plant
     q, v, acceleration, tau, tilt_index, pressure_bar, motion, bellows_state = chain_state
     if integrate_first:
         integrate(q, v, acceleration, dt_s)
+    if not forces:
+        return
     regulate(setpoint_bar, pressure_bar, regulators)
     for m in range(motion.shape[0]):
         for axis in range(2):
