@@ -14,13 +14,19 @@ for seven modules, about ten times the encoding work on both ends). The namespac
 looked up from the namespace URI (B&R: ``http://br-automation.com/OpcUa/PLC/PV/``) at every
 connect, since it differs between PLC firmware versions.
 
-The run loop is synchronous (100 Hz); the asyncua client runs on its own event loop in a
-daemon thread owned by the link. Each cycle hands that thread one job (the Write, and the
-next cycle's Read sent with it) and collects its one result at the next cycle's start, with
-a timeout. The request parameters are built once per connection. A dropped transport is
-never reused (a reused asyncua client can hang): a new client is made in the background, and
-exchanges fail with :class:`~pneutrunk.modules.hardware.adapter.CommunicationError` until it is
-connected.
+The run loop is synchronous (100 Hz), and so is the link: the asyncua client's event loop
+runs in the caller's thread, only inside the link's calls (:class:`_CallerLoop`). Each cycle's
+Write, and the next cycle's Read sent with it, are on the wire when the write returns; their
+answers wait in the socket and are taken at the next cycle's start, with a timeout. No thread
+hop: with a loop thread, every cycle paid a wake-up and a GIL hand-over at each end (measured
+at load 6: 0.4 ms median, 3.4 ms p90 from the hand-over to the first request's encoding),
+and the answers waited for the GIL behind the caller's own computations. The client's
+background work (keep-alive probe, channel renewal, status subscription, reconnect) runs in
+those same calls, 100 times a second. The request parameters are built once per connection.
+A dropped transport is never reused (a reused asyncua client can hang): a new client is
+made, step by step in the following calls, and exchanges fail with
+:class:`~pneutrunk.modules.hardware.adapter.CommunicationError` until it is connected. The link
+therefore must not be called from a thread that runs an asyncio event loop itself.
 
 Security: ``Basic256Sha256`` with ``SignAndEncrypt`` (or ``Sign``), the client's application
 certificate and key, and a username/password (the password from an environment variable,
@@ -31,9 +37,7 @@ asked for explicitly (``policy="none"``) and warns at every connect.
 from __future__ import annotations
 
 import asyncio
-import concurrent.futures
 import os
-import threading
 import warnings
 from collections.abc import Coroutine
 from dataclasses import dataclass, field
@@ -205,29 +209,48 @@ class OpcUaSettings:
     prefetch_read: bool = True
 
 
-class _EventLoopThread:
-    """An asyncio event loop in a daemon thread, for a synchronous caller."""
+class _CallerLoop:
+    """An asyncio event loop run by a synchronous caller, only inside its calls (no thread).
 
-    def __init__(self, name: str) -> None:
+    Between calls nothing runs: arriving answers wait in the socket's buffer, and timers that
+    fall due are served at the next call (asyncio serves a socket's data before the timers
+    due in the same pass, so a late call does not turn an arrived answer into a timeout).
+    """
+
+    def __init__(self) -> None:
         self.loop = asyncio.new_event_loop()
-        self._thread = threading.Thread(target=self.loop.run_forever, name=name, daemon=True)
-        self._thread.start()
 
     def run(self, coro: Coroutine[Any, Any, Any], timeout_s: float) -> Any:
-        future = asyncio.run_coroutine_threadsafe(coro, self.loop)
-        try:
-            return future.result(timeout_s)
-        except concurrent.futures.TimeoutError:
-            future.cancel()
-            raise
+        """Run ``coro`` to its end; after ``timeout_s`` cancel it and raise TimeoutError."""
+        return self.loop.run_until_complete(asyncio.wait_for(coro, timeout_s))
 
-    def submit(self, coro: Coroutine[Any, Any, Any]) -> concurrent.futures.Future:
-        return asyncio.run_coroutine_threadsafe(coro, self.loop)
+    def start(self, coro: Coroutine[Any, Any, Any]) -> asyncio.Task:
+        """Start ``coro`` and run it up to its first wait (a request is sent by then)."""
+        task = self.loop.create_task(coro)
+        self.pump()
+        return task
+
+    def pump(self) -> None:
+        """Serve what is ready now (arrived data, due timers, started tasks); no waiting."""
+        self.loop.run_until_complete(asyncio.sleep(0))
+
+    def wait(self, tasks: list[asyncio.Task], timeout_s: float) -> bool:
+        """Serve the loop until ``tasks`` are done or ``timeout_s`` passed; all done?"""
+        self.loop.run_until_complete(asyncio.wait(tasks, timeout=timeout_s))
+        return all(task.done() for task in tasks)
+
+    def cancel(self, tasks: list[asyncio.Task]) -> None:
+        """Cancel ``tasks`` and let them end (their exceptions retrieved)."""
+        for task in tasks:
+            task.cancel()
+        if tasks:
+            self.loop.run_until_complete(asyncio.gather(*tasks, return_exceptions=True))
 
     def stop(self) -> None:
-        self.loop.call_soon_threadsafe(self.loop.stop)
-        self._thread.join(timeout=2.0)
-        if not self._thread.is_alive():
+        """Cancel what still runs (the client's background tasks) and close the loop."""
+        try:
+            self.cancel([t for t in asyncio.all_tasks(self.loop) if not t.done()])
+        finally:
             self.loop.close()
 
 
@@ -295,12 +318,21 @@ class _CycleResult:
 
 @dataclass(frozen=True)
 class _InFlight:
-    """The cycle's job handed to the client's thread."""
+    """The cycle's requests on the wire: the Write and (prefetching) the next cycle's Read."""
 
-    future: concurrent.futures.Future
+    write: asyncio.Task
+    read: asyncio.Task | None
     session: _Session
     written: tuple[str, ...]
     read_issued_s: float | None
+
+    def tasks(self) -> list[asyncio.Task]:
+        return [self.write] if self.read is None else [self.write, self.read]
+
+    def result(self) -> _CycleResult:
+        """How the (finished or cancelled) requests ended."""
+        return _CycleResult(_outcome(self.write),
+                            None if self.read is None else _outcome(self.read))
 
 
 @dataclass(frozen=True)
@@ -329,9 +361,9 @@ class OpcUaLink(ChainLink):
         super().__init__(settings.endpoint, settings.slot_count, pressure_limit_bar,
                          used_slots)
         self.settings = settings
-        self._loop: _EventLoopThread | None = None
+        self._loop: _CallerLoop | None = None
         self._session: _Session | None = None
-        self._reconnecting: concurrent.futures.Future | None = None
+        self._reconnecting: asyncio.Task | None = None
         self._in_flight: _InFlight | None = None
         self._prefetched: _Prefetched | None = None
         self.reconnects = 0
@@ -340,7 +372,7 @@ class OpcUaLink(ChainLink):
     def open(self) -> None:
         """Connect a new client (the previous one, if any, is dropped first)."""
         self.close()
-        self._loop = _EventLoopThread(f"opcua-{self.name}")
+        self._loop = _CallerLoop()
         self._session = self._connect_blocking()
 
     def close(self) -> None:
@@ -348,7 +380,7 @@ class OpcUaLink(ChainLink):
         if self._loop is None:
             return
         if self._reconnecting is not None:
-            self._reconnecting.cancel()
+            self._loop.cancel([self._reconnecting])
             self._reconnecting = None
         self._settle()   # let the last setpoints (a safe state) arrive
         self._prefetched = None
@@ -427,9 +459,13 @@ class OpcUaLink(ChainLink):
         session = self._live_session()
         params, written = self._write_parameters(session, setpoints_bar, mask)
         prefetch = self.settings.prefetch_read and self._prefetched is None
-        future = self._loop.submit(_write_and_read(session.client, params,
-                                                   session.cyclic.read if prefetch else None))
-        self._in_flight = _InFlight(future, session, written,
+        uaclient = session.client.uaclient
+        # Both tasks are started before the loop runs, so both requests leave in this pump.
+        write = self._loop.loop.create_task(uaclient.write(params))
+        read = (self._loop.loop.create_task(uaclient.read(session.cyclic.read)) if prefetch
+                else None)
+        self._loop.pump()
+        self._in_flight = _InFlight(write, read, session, written,
                                     self.now_s() if prefetch else None)
 
     def _write_parameters(self, session: _Session, setpoints_bar: np.ndarray,
@@ -463,11 +499,12 @@ class OpcUaLink(ChainLink):
         job, self._in_flight = self._in_flight, None
         if job is None:
             return
-        try:
-            result = job.future.result(self.settings.request_timeout_s)
-        except Exception as exc:   # noqa: BLE001 - asyncua raises many kinds on a lost link
-            job.future.cancel()
-            result = _CycleResult(exc, exc if job.read_issued_s is not None else None)
+        if self._loop.wait(job.tasks(), self.settings.request_timeout_s):
+            result = job.result()
+        else:
+            self._loop.cancel(job.tasks())
+            late = TimeoutError(f"no answer within {self.settings.request_timeout_s} s")
+            result = _CycleResult(late, late if job.read is not None else None)
         if job.read_issued_s is not None:
             self._prefetched = _Prefetched(job.session, result.read, job.read_issued_s)
         if isinstance(result.write, BaseException):
@@ -485,25 +522,30 @@ class OpcUaLink(ChainLink):
     # -- connection --------------------------------------------------------------------------
     def _live_session(self) -> _Session:
         if self._session is None:
-            self._start_reconnect()
+            self._start_reconnect()   # or take its next steps
+        if self._session is None:
             raise CommunicationError(self.name, "connection lost; reconnecting with a new "
                                                 "client")
         return self._session
 
     def _dropped(self, exc: BaseException) -> None:
         """Forget a session whose transport failed (a timeout alone keeps it)."""
-        if isinstance(exc, concurrent.futures.TimeoutError | TimeoutError):
+        if isinstance(exc, TimeoutError):
             return
         session, self._session = self._session, None
         if session is not None and self._loop is not None:
             # Close its socket without waiting; the client object is never used again.
-            self._loop.loop.call_soon_threadsafe(session.client.disconnect_socket)
+            session.client.disconnect_socket()
+            self._loop.pump()
 
     def _start_reconnect(self) -> None:
-        if self._loop is None or (self._reconnecting is not None
-                                  and not self._reconnecting.done()):
+        """Start connecting a new client, or serve the steps of the one under way."""
+        if self._loop is None:
             return
-        self._reconnecting = self._loop.submit(self._reconnect_loop())
+        if self._reconnecting is not None and not self._reconnecting.done():
+            self._loop.pump()
+            return
+        self._reconnecting = self._loop.start(self._reconnect_loop())
 
     async def _reconnect_loop(self) -> None:
         while self._session is None:
@@ -520,7 +562,7 @@ class OpcUaLink(ChainLink):
     def _connect_blocking(self) -> _Session:
         try:
             return self._loop.run(self._connect(), self.settings.connect_timeout_s)
-        except concurrent.futures.TimeoutError:
+        except TimeoutError:
             raise OpcUaConnectError(self.name, f"no connection within "
                                                f"{self.settings.connect_timeout_s} s") from None
         except OpcUaConnectError:
@@ -650,13 +692,11 @@ def _node_text(namespace: int, node_id: Any) -> str:
     return f"ns={namespace};s={node_id.Identifier}"
 
 
-async def _write_and_read(client: Any, write: Any, read: Any | None) -> _CycleResult:
-    """Send a Write and (if given) a Read at once; wait for both answers."""
-    jobs = [client.uaclient.write(write)]
-    if read is not None:
-        jobs.append(client.uaclient.read(read))
-    results = await asyncio.gather(*jobs, return_exceptions=True)
-    return _CycleResult(results[0], results[1] if read is not None else None)
+def _outcome(task: asyncio.Task) -> Any:
+    """A finished task's result, or the exception it ended with."""
+    if task.cancelled():
+        return asyncio.CancelledError()
+    return task.exception() or task.result()
 
 
 async def _apply_security(client: Any, security: OpcUaSecurity, name: str) -> None:
