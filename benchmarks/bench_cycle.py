@@ -7,9 +7,18 @@ plus the load feed-forward and sway damping. The twin's physics runs between the
 cycles and is not timed. The chain moves through a sequence of reachable goals so the
 resolver always has a moving target.
 
-Run: ``python benchmarks/bench_cycle.py [--modules 10] [--cycles 3000] [--json]``.
+Run: ``python benchmarks/bench_cycle.py [--modules 3 7] [--cycles 3000] [--json]``.
 Prints median, p99 and max per cycle [ms], for cycles with the resolver update and for
-control-only cycles (task rate below the control rate), and the resolver solve alone.
+control-only cycles (task rate below the control rate), each in wall time and in the
+process's CPU time (``*_cpu``: what the cycle costs, whatever else the machine runs), and
+the resolver solve alone.
+
+The chain is the default module's (``pneutrunk`` profile, its shipped feed-forward model).
+The default sizes are 3 (``cascade demo``) and 7 (the PneuTrunk's module count). N = 10, the
+size of the issue's figure, is not a chain this module can build: from 8 modules on, the
+base would need more ``P_agr`` than its feed-forward model covers to carry the rest
+(``CannotStandError`` at load), and a lighter module would need its own profile and its own
+calibrated model, which the project does not ship. ``--modules 10`` prints that refusal.
 """
 
 from __future__ import annotations
@@ -52,6 +61,7 @@ def bench(modules: int, cycles: int, seed: int = 0) -> dict:
     for label, task_every in (("with_resolver", 1), ("control_only", 1_000_000)):
         chain.task_every = task_every
         times: list[float] = []
+        cpu: list[float] = []
         g = 0
         chain.command_pose(goals[g])
         chain.task_every = 1 if task_every == 1 else task_every
@@ -59,10 +69,13 @@ def bench(modules: int, cycles: int, seed: int = 0) -> dict:
             if task_every == 1 and not chain.in_motion:
                 g = (g + 1) % len(goals)
                 chain.command_pose(goals[g], motion_time_s=1.0)
+            c0 = time.process_time()  # every thread: the resolver runs in a worker
             times.append(chain.cycle())
+            cpu.append(time.process_time() - c0)
             chain.sim.advance(chain.control_period_s)  # physics, not timed
             chain.time_s += chain.control_period_s
         results[label] = _stats(times)
+        results[f"{label}_cpu"] = _stats(cpu)
     # The resolver alone, warm-started along the same kind of path.
     solve_times = []
     for k in range(min(cycles, 500)):
@@ -79,17 +92,27 @@ def bench(modules: int, cycles: int, seed: int = 0) -> dict:
 def main() -> None:
     """Command-line entry."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--modules", type=int, nargs="+", default=[10])
+    parser.add_argument("--modules", type=int, nargs="+", default=[3, 7])
     parser.add_argument("--cycles", type=int, default=3000)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
-    rows = [bench(n, args.cycles) for n in args.modules]
+    from pneutrunk.cascade.runtime.load_compensation import CannotStandError
+
+    rows, refused = [], []
+    for n in args.modules:
+        try:
+            rows.append(bench(n, args.cycles))
+        except CannotStandError as exc:  # a chain that cannot hold itself up: say so
+            refused.append({"modules": n, "refused": str(exc)})
     if args.json:
-        print(json.dumps({"cycle": rows}, indent=2))
+        print(json.dumps({"cycle": rows, "refused": refused}, indent=2))
         return
+    for r in refused:
+        print(f"{r['modules']} modules: refused at load: {r['refused']}")
     print("modules  kind                median [ms]  p99 [ms]  max [ms]  count")
     for r in rows:
-        for kind in ("with_resolver", "control_only", "resolver_cold_goal"):
+        for kind in ("with_resolver", "with_resolver_cpu", "control_only", "control_only_cpu",
+                     "resolver_cold_goal"):
             s = r[kind]
             print(f"{r['modules']:7d}  {kind:18s}  {s['median_ms']:11.3f}  {s['p99_ms']:8.3f}  "
                   f"{s['max_ms']:8.3f}  {s['count']:5d}")

@@ -139,7 +139,6 @@ class ChainDynamics:
         self._motion = np.zeros(n, dtype=MOTION_DTYPE)
         self._bellows_state = np.zeros((n, 3), dtype=BELLOWS_STATE_DTYPE)
         self._tau = np.zeros(self.model.nv)
-        self._acceleration = np.zeros(self.model.nv)
         self._tilt_index = np.ascontiguousarray(chain.tilt_q_index, dtype=np.int64)
         self.setpoint_bar = np.zeros((n, 3))
         self._wrenches: tuple[tuple[int, int, ExternalWrench], ...] = ()
@@ -273,7 +272,9 @@ class ChainDynamics:
         delayed = regulators.has_dead_time
         # Everything but aba in one compiled call per step; the integration of a step's
         # accelerations is done at the start of the next call (and once after the loop).
-        acceleration = self._acceleration
+        # Pinocchio's aba writes its result into data.ddq, which NumPy sees as a view: the
+        # kernel reads it there (a copy of aba's returned array cost 2 us per step).
+        acceleration = data.ddq
         chain_state = (q, v, acceleration, tau, self._tilt_index, regulators.pressure_bar,
                        self._motion, self._bellows_state)
         acting = self.setpoint_bar
@@ -282,9 +283,9 @@ class ChainDynamics:
                 acting = regulators.acting_setpoint(self.setpoint_bar, dt)
             twin_step_to_forces(plant, acting, chain_state, dt, k > 0, True)
             if self._wrenches:
-                acceleration[:] = pin.aba(model, data, q, v, tau, self._external_forces())
+                pin.aba(model, data, q, v, tau, self._external_forces())
             else:
-                acceleration[:] = pin.aba(model, data, q, v, tau)
+                pin.aba(model, data, q, v, tau)
         if steps > 0:  # the last step's integration
             twin_step_to_forces(plant, acting, chain_state, dt, True, False)
         self.time_s += steps * dt
