@@ -16,15 +16,18 @@ On that first cache miss, :class:`KernelWarmup` (when asked, as the CLI does) al
 ``python -m pneutrunk.cascade.warmup``: a helper process that compiles the late kernels
 (:func:`late_kernel_arguments`) into the same cache on the other core, while this process
 compiles the kernels it needs first. The late kernels are, in this order, the resolver's QP
-step (``prepare_step``: the largest kernel, about 40 % of the compile before the first goal,
+step (``prepare_step``: the largest kernel, a third of the compile before the first goal,
 and the last one a run needs before it: the chain, its load rule and the twin's and FFvI's
-kernels come first), the active-set iteration (needed after the first goal), then the FFvI
-step and the twin's regulator and integration steps (for commands without a resolver). By
-the time this process calls one, it is in the cache and loads in milliseconds. An earlier
-version gave the helper *all* the resolver's kernels: its first goal came 1.12x later, since
-the helper became the critical path; this one takes only what comes last. It compiles by
-signature, from arguments of the types the callers pass (a test checks they are the same),
-so it runs no other kernel. ``PNEUTRUNK_BACKGROUND_COMPILE=0`` turns it off.
+kernels come first), the twin's step (the one a run needs just before ``prepare_step``: on
+an idle machine the helper has it ready about when the run gets there), the active-set
+iteration (needed after the first goal), then the FFvI step (for commands that reach it
+late). Whatever the helper has not finished when this process needs it, this process
+compiles itself (Numba has no way to wait for another process's compile). By the time
+this process calls one it finished, it is in the cache and loads in milliseconds. An
+earlier version gave the helper *all* the resolver's kernels: its first goal came 1.12x
+later, since the helper became the critical path; this one takes only what comes last.
+It compiles by signature, from arguments of the types the callers pass (a test checks
+they are the same), so it runs no other kernel. ``PNEUTRUNK_BACKGROUND_COMPILE=0`` turns it off.
 """
 
 from __future__ import annotations
@@ -51,8 +54,9 @@ HELPER_COMMANDS = ("demo", "run", "resolve", "bench")
 
 def compile_notice(estimate_s: float = TYPICAL_COMPILE_S) -> str:
     """The line shown when kernels compile on first use."""
-    return (f"compiling numerical kernels for this machine (first run only, "
-            f"about {estimate_s:.0f} s)...")
+    return (f"compiling numerical kernels (Numba: the resolver's QP and load rule, the "
+            f"FFvI step, the twin's physics) for this machine; first run only, "
+            f"about {estimate_s:.0f} s...")
 
 
 class _FirstProjectCompile(event.Listener):
@@ -134,8 +138,8 @@ def late_kernel_arguments() -> tuple[tuple[Callable, tuple], ...]:
                  StepLimits(np.zeros(n, BAND_DTYPE), 0.0, 0.0), qp)
     # The active-set iteration and, compiled within it, the refinement it calls.
     active_set = (qp, 5, np.zeros(3 * n), np.zeros(6 * n))  # rounds, x, multipliers
-    return ((prepare_step, step_args), (active_set_iteration, active_set), (ffvi_step, ffvi),
-            (twin_step_to_forces, twin))
+    return ((prepare_step, step_args), (twin_step_to_forces, twin),
+            (active_set_iteration, active_set), (ffvi_step, ffvi))
 
 
 def compile_late_kernels() -> None:
