@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import socket
+import threading
 import time
 import warnings
 
@@ -177,6 +178,33 @@ def test_a_safe_state_of_one_slot_keeps_the_others_setpoints(chain2, serving) ->
             adapters[0].read()
         _close(adapters)
     assert np.allclose(twin.setpoints_bar[:2], [(3.0, 2.5, 3.5), (0.0, 0.0, 0.0)])
+
+
+def test_a_write_is_on_the_wire_when_it_returns_without_a_thread(chain2, serving) -> None:
+    """The cycle's setpoints reach the PLC's next task cycle with no further call of the link.
+
+    The client's event loop runs only inside the link's calls (no loop thread), so the Write
+    (and the next cycle's Read) must have left by the time the write returns.
+    """
+    endpoint = _endpoint()
+    twin = PlcTwin(chain2, 4, PlcFaults())
+    with serving(lambda ready: serve_opcua(twin, OpcUaServerSettings(endpoint), ready)), \
+            warnings.catch_warnings():
+        warnings.simplefilter("ignore", InsecureLinkWarning)
+        threads = threading.active_count()
+        adapters = _adapters(OpcUaLink(_insecure(endpoint), 5.0, used_slots=(0, 1)))
+        opened_threads = threading.active_count()
+        _cycle(adapters, [(3.0, 2.5, 3.5), (1.0, 4.0, 2.0)])
+        deadline = time.monotonic() + 2.0   # the link is not called while the PLC runs
+        while time.monotonic() < deadline and not np.allclose(twin.setpoints_bar[1],
+                                                                (1.0, 4.0, 2.0)):
+            time.sleep(0.01)
+        applied = twin.setpoints_bar[:2].copy()
+        readings = _cycle(adapters, [(3.0, 2.5, 3.5), (1.0, 4.0, 2.0)])   # the prefetched Read
+        _close(adapters)
+    assert opened_threads == threads
+    assert np.allclose(applied, [(3.0, 2.5, 3.5), (1.0, 4.0, 2.0)])
+    assert np.isfinite(readings[1].pressures_bar).all()
 
 
 def test_security_none_warns(chain2: ChainModel, serving) -> None:
