@@ -39,13 +39,14 @@ def bench_pipeline(runs: int) -> dict:
     from pneutrunk.modules.profile.parameters import get_profile
 
     profile = get_profile("pneutrunk")
-    sweep_s, calib_s, alg_s, total_s, total_cpu_s = [], [], [], [], []
+    sweep_s, calib_s, alg_s, total_s, total_cpu_s, sweep_cpu_s = [], [], [], [], [], []
     validity = None
     for _ in range(runs):
         c0 = time.process_time()  # one process: what the pipeline costs on an idle machine
         t0 = time.perf_counter()
         sweep = sweep_twin(profile, step_bar=0.2, seed=0)
         t1 = time.perf_counter()
+        sweep_cpu_s.append(time.process_time() - c0)
         result = calibrate(sweep.cloud)
         t2 = time.perf_counter()
         sweep_s.append(t1 - t0)
@@ -57,7 +58,7 @@ def bench_pipeline(runs: int) -> dict:
     return {"points": sweep.cloud.size, "references_per_level": 401 * 401,
             "levels": len(result.levels), "sweep": _stats(sweep_s), "calibrate": _stats(calib_s),
             "algorithm1_inside_calibrate": _stats(alg_s), "sweep_plus_calibrate": _stats(total_s),
-            "sweep_plus_calibrate_cpu": _stats(total_cpu_s),
+            "sweep_plus_calibrate_cpu": _stats(total_cpu_s), "sweep_cpu": _stats(sweep_cpu_s),
             "validity_p_agr_bar": list(validity)}
 
 
@@ -161,7 +162,8 @@ def main() -> None:
           f"{p['sweep']['median_s']} s, calibrate median {p['calibrate']['median_s']} s "
           f"(Algorithm 1 {p['algorithm1_inside_calibrate']['median_s']} s), total median "
           f"{p['sweep_plus_calibrate']['median_s']} s, p95 {p['sweep_plus_calibrate']['p95_s']} s"
-          f" (CPU median {p['sweep_plus_calibrate_cpu']['median_s']} s)")
+          f" (CPU median {p['sweep_plus_calibrate_cpu']['median_s']} s, of which the sweep "
+          f"{p['sweep_cpu']['median_s']} s)")
     print(f"Algorithm 1 on {a['queries']} queries: vectorised {a['vectorised_us_per_query']} us/"
           f"query, loop {a['loop_us_per_query']} us/query, speedup x{a['speedup_median']}")
 
