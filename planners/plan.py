@@ -189,9 +189,23 @@ class _Sequence:
                  stiffness_bar: np.ndarray) -> None:
         self.resolver = resolver
         self.spec = spec
-        self.data = resolver.chain.model.model.createData()   # for the Jacobians
+        chain = resolver.chain
+        self._model = chain.model
+        self.data = chain.model.model.createData()   # for the Jacobians
+        self._columns = chain.model.tilt_q_index.reshape(-1)
+        self._frames: dict[str, int] = {}
         self.tilts_rad = np.array(tilts_rad, dtype=float)
         self.stiffness_bar = np.array(stiffness_bar, dtype=float)
+
+    def jacobian(self, frame: str) -> np.ndarray:
+        """``(6, 2N)`` world-aligned Jacobian of ``frame`` at the current targets (tilts)."""
+        if frame not in self._frames:
+            self._frames[frame] = self.resolver.chain.frame_id(frame)
+        q = self._model.tilts_to_q(self.tilts_rad)
+        jac = pin.computeFrameJacobian(self._model.model, self.data, q, self._frames[frame],
+                                       pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        # take: the same columns as fancy indexing, a third of its cost on a (6, 2N) array.
+        return jac.take(self._columns, axis=1)
 
     def solve(self, goal: Goal):  # noqa: ANN201 - a ResolverResult
         """Resolve ``goal`` from the last followable targets; keep its targets if followable."""
@@ -206,12 +220,7 @@ class _Sequence:
 def _tilt_rate_per_parameter(sequence: _Sequence, segment: Segment, s: float,
                              result) -> np.ndarray:  # noqa: ANN001 - a ResolverResult
     """``|dq_k/ds|`` of every module at the resolved sample ``result`` [rad/m or rad]."""
-    chain = sequence.resolver.chain
-    q = chain.model.tilts_to_q(result.tilts_rad)
-    frame = chain.frame_id(segment.template.frame)
-    jac = pin.computeFrameJacobian(chain.model.model, sequence.data, q, frame,
-                                   pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-    jac = jac[:, chain.model.tilt_q_index.reshape(-1)]
+    jac = sequence.jacobian(segment.template.frame)     # at the result's targets
     rows = [jac[:3]]
     rates = [segment.curve.direction(s * segment.curve.length_m / segment.parameter_length)
              if segment.moves_tip else np.zeros(3)]

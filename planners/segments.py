@@ -123,16 +123,29 @@ class Arc:
         """End position [m]."""
         return self.position_m(self.length_m)
 
+    @functools.cached_property
+    def _basis(self) -> tuple[np.ndarray, np.ndarray]:
+        """The start's radius ``r0`` and ``n x r0``: the plane of the arc [m]."""
+        radius = self.start_m - self.center_m
+        return radius, np.cross(self.normal, radius)
+
     def position_m(self, s_m: float) -> np.ndarray:
-        """Position at arc length ``s_m`` [m] from the start."""
+        """Position at arc length ``s_m`` [m] from the start.
+
+        The rotation about ``n`` by the turned angle applied to ``r0`` (perpendicular to
+        ``n``): ``r0 cos(turn) + (n x r0) sin(turn)``, Rodrigues' formula without its axial
+        term (a fifth of ``exp3`` and a matrix product; the samples of every path call it).
+        """
         turn = self.angle_rad * (s_m / self.length_m)
-        return self.center_m + pin.exp3(self.normal * turn) @ (self.start_m - self.center_m)
+        radius, across = self._basis
+        return self.center_m + math.cos(turn) * radius + math.sin(turn) * across
 
     def direction(self, s_m: float) -> np.ndarray:
-        """Unit tangent at ``s_m``."""
-        radial = self.position_m(s_m) - self.center_m
-        tangent = np.cross(self.normal, radial) * math.copysign(1.0, self.angle_rad)
-        return tangent / np.linalg.norm(tangent)
+        """Unit tangent at ``s_m`` (the derivative of :meth:`position_m` over its length)."""
+        turn = self.angle_rad * (s_m / self.length_m)
+        radius, across = self._basis
+        tangent = (math.cos(turn) * across - math.sin(turn) * radius) / self.radius_m
+        return tangent * math.copysign(1.0, self.angle_rad)
 
 
 Curve = Line | Arc
@@ -250,10 +263,19 @@ class Segment:
             return cross / sin_angle * math.atan2(sin_angle, float(a0 @ a1)) / length
         return np.zeros(3)
 
+    @functools.cached_property
+    def _held_stiffness(self) -> tuple[float, ...] | None:
+        """The ``P_agr`` request of every sample when the segment keeps it (else ``None``)."""
+        if np.array_equal(self.start.stiffness_bar, self.end.stiffness_bar):
+            return tuple(np.asarray(self.start.stiffness_bar, dtype=float).tolist())
+        return None
+
     def goal_at(self, s: float) -> Goal:
         """The resolver's goal at parameter ``s``, with its stiffness request."""
         position = tuple(self.position_m(s).tolist())
-        stiffness = tuple(self.stiffness_bar(s).tolist())
+        stiffness = self._held_stiffness
+        if stiffness is None:
+            stiffness = tuple(self.stiffness_bar(s).tolist())
         t = self.template
         if t.kind == "pose":
             return PoseGoal(position, rotation=self.rotation(s), frame=t.frame,

@@ -97,8 +97,10 @@ def main() -> None:
     parser.add_argument("--plant-seed", type=int, default=1)
     parser.add_argument("--training", action="store_true",
                         help="also the training path the lead's mechanism was chosen on")
+    parser.add_argument("--paths", nargs="+", default=None,
+                        help="only these example paths (file names in examples/paths)")
     args = parser.parse_args()
-    names = ((TRAINING,) if args.training else ()) + EVALUATED
+    names = tuple(args.paths) if args.paths else ((TRAINING,) if args.training else ()) + EVALUATED
     rows = []
     for n in args.modules:
         for name in names:
