@@ -34,6 +34,11 @@ def register(subparsers: Subcommands) -> None:
     parser.add_argument("--seed", type=int, default=0,
                         help="seed of the sensor noise (an integer >= 0) [1]")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--plant-seed", type=int, metavar="SEED",
+                        help="simulate a plant drawn with this seed around the chain's "
+                             "profiles (each parameter within its documented spread, "
+                             "pneutrunk.modules.twin.plant); the controllers keep the nominal "
+                             "profiles (default: the twin is the nominal profiles)")
     parser.add_argument("--adapter", choices=("sim", "opcua", "udp"), default="sim",
                         help="drive the twin in this process (sim), or through a simulated "
                              "PLC in a child process over OPC UA or the UDP link")
@@ -83,7 +88,7 @@ def run_demo_command(args: argparse.Namespace) -> int:
     from pneutrunk.cascade.demo import demo_goals, run_demo
     from pneutrunk.cascade.model import build_chain
     from pneutrunk.cascade.runtime.fault_policy import ChainFaultError
-    from pneutrunk.cascade.runtime.runtime import Chain
+    from pneutrunk.cascade.runtime.runtime import Chain, RuntimeOptions
 
     exit_on_sigterm()
     config = load_chain_config(args.config)
@@ -100,7 +105,7 @@ def run_demo_command(args: argparse.Namespace) -> int:
                                                  args.adapter))
     try:
         chain = Chain(config, seed=args.seed, log_path=args.log, viewer=viewer,
-                      realtime=show)
+                      realtime=show, options=RuntimeOptions(plant_seed=args.plant_seed))
     except BaseException:
         plc.close()
         raise

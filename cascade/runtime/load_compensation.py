@@ -141,6 +141,8 @@ class LoadCompensation:
         self._damping_rhs = np.zeros((chain.module_count, 3))
         self._mapped = False
         self.damping_nm_s_per_rad = np.zeros(chain.module_count)
+        #: The tilt stiffness the damping is sized on, per module [N m/rad] (refreshed with it).
+        self.sway_stiffness_nm_per_rad = np.zeros(chain.module_count)
 
     def _gravity(self, tilts: np.ndarray) -> np.ndarray:
         """Generalised gravity of the chain at the tilts' joints ``(N, 2)`` [N m]."""
@@ -212,6 +214,7 @@ class LoadCompensation:
             # A module near buckling (gravity eating its stiffness) needs the damping most:
             # size it on at least a fraction of the bellows' own stiffness.
             stiffness = np.maximum(total, STIFFNESS_FLOOR_RATIO * np.maximum(bellows, 0.0))
+            self.sway_stiffness_nm_per_rad = stiffness
             omega = np.sqrt(stiffness / self.inertia_kg_m2)
             c = 2.0 * self.damping_ratio * np.sqrt(stiffness * self.inertia_kg_m2)
             # Full damping only for sway the regulators can follow; above their bandwidth a

@@ -86,6 +86,7 @@ from pneutrunk.cascade.runtime.reference_lead import (
     reference_lead,
 )
 from pneutrunk.cascade.runtime.run_log import RunLogWriter
+from pneutrunk.cascade.runtime.sway_rate import SwayRateFilter
 from pneutrunk.cascade.runtime.task_resolver import TaskRequest, TaskResolver
 from pneutrunk.modules.control.ffvi import FFvIConfig, FFvIController
 from pneutrunk.modules.control.gain_schedule import LinearGain
@@ -105,6 +106,13 @@ ORIENTATION_TOLERANCE_DEG = 1.0
 #: Settling threshold as a tilt [deg]: the tip error may be this angle seen from the base
 #: (0.39 mm for the 3-module chain, 0.8 mm for 6: a 6-module tip wanders ~1 mm at rest).
 SETTLE_TILT_DEG = 0.05
+#: A steady tip error beyond the goals' tolerance (:data:`POSITION_TOLERANCE_MM`) counts as
+#: settled only if it shrank by less than this fraction of the settling threshold over the
+#: hold [1]; while it still shrinks, the settle waits on (up to its timeout): a slow creep
+#: towards the goal is not "steady". Half the threshold: the measured tip of a 6-7 module
+#: chain wanders by about that much between two holds at rest (sensor noise), so a smaller
+#: fraction would read noise as a creep.
+SETTLE_SHRINK_FRACTION = 0.5
 #: The planner :meth:`Chain.move_to` uses unless told otherwise, as an entry-point value
 #: ``module:attribute`` (loaded by name: ``cascade`` must not import ``planners``).
 DEFAULT_PATH_PLANNER = "pneutrunk.planners.path:MinimumJerkPath"
@@ -372,6 +380,10 @@ class Chain:
         self.load_compensation = (LoadCompensation(nominal,
                                                    damping_ratio=options.sway_damping_ratio)
                                   if options.load_compensation else None)
+        #: The sway damping's rates: a Kalman filter per joint on the declared sway model.
+        self.sway_rate = (SwayRateFilter(1.0 / config.rates.control_rate_hz, np.radians(
+            [np.hypot(p.sensor.noise_std_deg, p.sensor.quantisation_deg / np.sqrt(12.0))
+             for p in self.built.profiles])) if self.load_compensation is not None else None)
         rates = config.rates
         self.control_period_s = 1.0 / rates.control_rate_hz
         self.task_every = max(1, int(round(rates.control_rate_hz / rates.task_rate_hz)))
@@ -672,6 +684,12 @@ class Chain:
                                                            self.stiffness_target_bar[k])
                        for k, ctrl in enumerate(self.controllers)])
         offsets = self.load_compensation.offsets_bar(self.reference_tilts_rad, ff, refresh)
+        if self.sway_rate is not None:
+            lc = self.load_compensation
+            k, c, inertia = (lc.sway_stiffness_nm_per_rad, lc.damping_nm_s_per_rad,
+                             lc.inertia_kg_m2)
+            self.sway_rate.set_model(np.sqrt(np.maximum(k, 0.0) / inertia),
+                                     c / (2.0 * np.sqrt(np.maximum(k, 1e-9) * inertia)))
         for k, ctrl in enumerate(self.controllers):
             ctrl.feedforward.offset_bar = offsets[k]
 
@@ -691,8 +709,12 @@ class Chain:
             reading = m.read()
             self.measured_tilts_rad[k] = reading.tilts_rad
             self.readback_bar[k] = reading.pressures_bar
-        alpha = dt / (RATE_FILTER_S + dt)
-        self._rate_rad_s += alpha * ((self.measured_tilts_rad - previous) / dt - self._rate_rad_s)
+        if self.sway_rate is not None:
+            self._rate_rad_s = self.sway_rate.update(self.measured_tilts_rad)
+        else:
+            alpha = dt / (RATE_FILTER_S + dt)
+            self._rate_rad_s += alpha * ((self.measured_tilts_rad - previous) / dt
+                                         - self._rate_rad_s)
         damping = (self.load_compensation.damping_offsets_bar(self._rate_rad_s)
                    if self.load_compensation is not None else np.zeros((self.module_count, 3)))
         measured_deg = np.degrees(self.measured_tilts_rad)   # every module in one call
@@ -807,7 +829,10 @@ class Chain:
         ``hold_s``, that tip error stayed below ``tolerance_mm`` or within ``tolerance_mm``
         of its value at the start of the hold (it has stopped changing: a module parked
         short of a limit it cannot reach, its bellows saturated, does not count as
-        unsettled). ``None``: the tip's distance from the base at zero tilt times
+        unsettled). A steady error beyond the goals' :data:`POSITION_TOLERANCE_MM` that
+        still shrank over the hold (by more than :data:`SETTLE_SHRINK_FRACTION` of
+        ``tolerance_mm``) is a creep, not settled: the hold starts again, up to
+        ``timeout_s``. ``None``: the tip's distance from the base at zero tilt times
         :data:`SETTLE_TILT_DEG`.
         """
         return self._settle(timeout_s, tolerance_mm, hold_s, window_s).settled
@@ -844,14 +869,20 @@ class Chain:
                 model.tip_pose(self.reference_tilts_rad).translation * 1e3
             if anchor_mm is None:
                 anchor_mm = error_mm
-            small = float(np.linalg.norm(error_mm)) < tolerance_mm
+            size_mm = float(np.linalg.norm(error_mm))
+            small = size_mm < tolerance_mm
             steady = float(np.linalg.norm(error_mm - anchor_mm)) <= tolerance_mm
             if not (small or steady):
                 anchor_mm, calm = error_mm, 0
                 continue
             calm += 1
-            if calm >= hold:
+            if calm < hold:
+                continue
+            shrinking = size_mm < float(np.linalg.norm(anchor_mm)) - \
+                SETTLE_SHRINK_FRACTION * tolerance_mm
+            if not (size_mm > POSITION_TOLERANCE_MM and shrinking):
                 return _Settling(True, tuple(true_tilts))
+            anchor_mm, calm = error_mm, 0   # steady but far and still shrinking: wait on
         return _Settling(False, tuple(true_tilts) or (self.true_tilts_rad(),))
 
     def home(self, timeout_s: float = 6.0) -> bool:

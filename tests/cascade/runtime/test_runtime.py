@@ -11,6 +11,8 @@ from pneutrunk.cascade.config import ChainConfig
 from pneutrunk.cascade.goals import PoseGoal, PositionGoal
 from pneutrunk.cascade.runtime.run_log import read_run_log
 from pneutrunk.cascade.runtime.runtime import (
+    POSITION_TOLERANCE_MM,
+    SETTLE_SHRINK_FRACTION,
     Chain,
     ChainRuntimeError,
     RuntimeOptions,
@@ -214,3 +216,48 @@ def test_move_to_follows_the_path_planner_it_is_given() -> None:
 def test_an_unknown_path_planner_is_reported() -> None:
     with pytest.raises(ChainRuntimeError, match="path planner"):
         load_path_planner("pneutrunk.planners.path:NoSuchPlanner")
+
+
+def _scripted_tip_error(chain: Chain, error_m) -> None:  # noqa: ANN001 - error_m(t_s) -> m
+    """Replace the chain's stepping by a tip that is ``error_m(t)`` off along x (no physics).
+
+    The base module's measured tilt about y is offset so that the tool, ``L`` above its
+    joint, is ``error_m`` from the reference tip: the settle sees the error scripted.
+    """
+    tilted = np.zeros((chain.module_count, 2))
+    tilted[0, 1] = 1e-6
+    model = chain.built.model
+    reach_m = float(np.linalg.norm(model.tip_pose(tilted).translation
+                                   - model.tip_pose(0.0 * tilted).translation)) / 1e-6
+
+    def step(cycles: int = 1) -> None:
+        for _ in range(cycles):
+            chain.time_s += chain.control_period_s
+            chain.measured_tilts_rad[:] = chain.reference_tilts_rad
+            chain.measured_tilts_rad[0, 1] += error_m(chain.time_s) / reach_m
+
+    chain.step = step
+
+
+@pytest.mark.parametrize("creep", [True, False])
+def test_a_steady_but_far_error_that_still_shrinks_is_waited_for(creep: bool) -> None:
+    """A slow creep from 3x the goals' tolerance is no settled state; a parked error is."""
+    with Chain(ChainConfig(name="c3", module_count=3)) as chain:
+        chain.home()
+        far_m = 3.0 * POSITION_TOLERANCE_MM * 1e-3
+        shrink_mm = SETTLE_SHRINK_FRACTION * chain.settle_tolerance_mm
+        t0 = chain.time_s
+        # Creep: 6 mm, decaying over 10 s: 0.29 mm per 0.5 s hold, within the 3-module
+        # chain's settling threshold (0.39 mm), so "steady" by it alone. Parked: 6 mm.
+        _scripted_tip_error(chain, lambda t: far_m * (np.exp(-(t - t0) / 10.0) if creep else 1.0))
+        settled = chain.settle(timeout_s=10.0)
+        waited_s = chain.time_s - t0
+    assert settled
+    if creep:
+        # Waited until a hold shrinks it by less than shrink_mm: 6 mm exp(-t/10) (1 - exp(-0.05))
+        # < shrink_mm from t = 4.1 s on (the error still 4 mm: too slow a creep to wait for).
+        expected_s = -10.0 * np.log(shrink_mm / (6.0 * (1.0 - np.exp(-0.05))))
+        assert expected_s > 3.0
+        assert expected_s <= waited_s <= expected_s + 1.2
+    else:
+        assert waited_s <= 1.0   # a module held short of a limit: one hold
