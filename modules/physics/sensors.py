@@ -23,8 +23,10 @@ class TiltSensor:
         """Return the measured tilt for the true tilt ``tilt_deg`` (``(..., 2)``: x, y) [deg]."""
         p = self.params
         tilt = np.asarray(tilt_deg, dtype=float)
+        if p.scale_x != 1.0 or p.scale_y != 1.0:
+            tilt = tilt * np.array([p.scale_x, p.scale_y])  # last axis is (x, y)
         if p.bias_x_deg or p.bias_y_deg:
-            tilt = tilt + np.array([p.bias_x_deg, p.bias_y_deg])  # last axis is (x, y)
+            tilt = tilt + np.array([p.bias_x_deg, p.bias_y_deg])
         if p.noise_std_deg > 0:
             tilt = tilt + self.rng.normal(0.0, p.noise_std_deg, size=tilt.shape)
         reading = np.clip(p.gain * tilt + p.offset, p.reading_min, p.reading_max)

@@ -164,6 +164,10 @@ class TiltSensorParams:
         bias_x_deg: Zero error of the x potentiometer, what it reports at zero true tilt
             beyond its calibration [deg] (identified from a cloud's zero-pressure rest).
         bias_y_deg: The same for y [deg].
+        scale_x: Reported tilt per true tilt of the x potentiometer beyond its calibration
+            [deg/deg]: the linkage from the joint to the shaft sets it, the potentiometer's
+            own calibration does not (identified from a cloud; 1 is the nominal sensor).
+        scale_y: The same for y [deg/deg].
     """
 
     gain: float = 0.98
@@ -174,10 +178,15 @@ class TiltSensorParams:
     quantisation_deg: float = 0.05
     bias_x_deg: float = 0.0
     bias_y_deg: float = 0.0
+    scale_x: float = 1.0
+    scale_y: float = 1.0
 
     def __post_init__(self) -> None:
         _validate_all_finite(self, "sensor.")
         _require(self.gain != 0, "sensor.gain", self.gain, "must be non-zero")
+        for name in ("scale_x", "scale_y"):
+            _require(0.5 <= getattr(self, name) <= 2.0, f"sensor.{name}", getattr(self, name),
+                     "must be within 0.5-2 (a scale error of the tilt reading)")
         _require(self.reading_min < self.reading_max, "sensor.reading_min", self.reading_min,
                  f"must be below reading_max={self.reading_max}")
         _require(self.noise_std_deg >= 0, "sensor.noise_std_deg", self.noise_std_deg,

@@ -14,7 +14,12 @@ the parameters that shape that map:
 - which pressure column drives which bellows (the profile's ``bellows_order``, chosen
   among the 6 permutations before the fit) and a rotation of the bellows pattern about z
   (the geometry offset between the plate's bellows and the sensors' axes),
-- the two sensor zero errors.
+- the angles of bellows 2 and 3 relative to bellows 1 (the real plates' bellows are not at
+  exactly 120 deg: at equal pressures the clouds' tilt per bar of each bellows points
+  23-27, 150-153 and 268-271 deg),
+- the two sensor zero errors and the y potentiometer's scale relative to the x one's
+  (``sensor.scale_y``: the linkage from the joint to each shaft sets the reading's scale;
+  the x scale stays 1, since an overall scale is the free-length slope's),
 
 Fitted on the cloud's points with ``|alpha| <= fit_tilt_limit_deg`` and ``P_agr`` in
 ``fit_p_agr_bar`` (where the feed-forward model is used), a subsample of at most
@@ -56,7 +61,8 @@ PARAMETERS: tuple[str, ...] = ("free_length_linear_01mm_per_bar",
                                "free_length_cubic_01mm_per_bar3", "effective_area_m2",
                                "bending_stiffness_nm_per_rad", "pattern_rotation_deg",
                                "bias_x_deg", "bias_y_deg", "area_slope_m2_per_m",
-                               "tube_volume_m3")
+                               "tube_volume_m3", "bellows2_angle_offset_deg",
+                               "bellows3_angle_offset_deg", "sensor_scale_y")
 
 
 class IdentificationError(ModuleError, ValueError):
@@ -141,7 +147,9 @@ def static_map_deg(profile: ModuleProfile, pressures_bar: np.ndarray) -> np.ndar
         eq = solver.solve(row.reshape(1, 3), initial_tilts_rad=start)
         start = eq.tilts_rad if eq.residual_nm < 1e-3 else None
         out[k] = np.degrees(eq.tilts_rad[0])
-    return out + np.array([profile.sensor.bias_x_deg, profile.sensor.bias_y_deg])
+    sensor = profile.sensor
+    return out * np.array([sensor.scale_x, sensor.scale_y]) + np.array([sensor.bias_x_deg,
+                                                                          sensor.bias_y_deg])
 
 
 def polynomial_floor_deg(pressures_bar: np.ndarray, tilts_deg: np.ndarray,
@@ -164,14 +172,16 @@ def polynomial_floor_deg(pressures_bar: np.ndarray, tilts_deg: np.ndarray,
 
 
 def _with(base: ModuleProfile, values: np.ndarray, name: str) -> ModuleProfile:
-    c1, c2, c3, area, bending, rotation, bias_x, bias_y, slope, tube = (float(v)
-                                                                        for v in values)
+    (c1, c2, c3, area, bending, rotation, bias_x, bias_y, slope, tube, offset2, offset3,
+     scale_y) = (float(v) for v in values)
     c0 = base.bellows.free_length_coeffs_01mm[3]
     bellows = dataclasses.replace(base.bellows, free_length_coeffs_01mm=(c3, c2, c1, c0),
                                   free_length_scale=1.0, effective_area_m2=area,
                                   area_slope_m2_per_m=slope, tube_volume_m3=tube)
-    sensor = dataclasses.replace(base.sensor, bias_x_deg=bias_x, bias_y_deg=bias_y)
-    angles = tuple(a + rotation for a in base.bellows_angles_deg)
+    sensor = dataclasses.replace(base.sensor, bias_x_deg=bias_x, bias_y_deg=bias_y,
+                                 scale_y=scale_y)
+    angles = tuple(a + rotation + offset for a, offset in
+                   zip(base.bellows_angles_deg, (0.0, offset2, offset3), strict=True))
     return dataclasses.replace(base, name=name, bellows=bellows, sensor=sensor,
                                bending_stiffness_nm_per_rad=bending, bellows_angles_deg=angles)
 
@@ -243,7 +253,8 @@ def identify_static(pressures_bar: np.ndarray, tilts_deg: np.ndarray, source: st
     scale = base.bellows.free_length_scale
     x0 = np.array([c1 * scale, c2 * scale, c3 * scale, base.bellows.effective_area_m2,
                    base.bending_stiffness_nm_per_rad, 0.0, 0.0, 0.0,
-                   base.bellows.area_slope_m2_per_m, base.bellows.tube_volume_m3])
+                   base.bellows.area_slope_m2_per_m, base.bellows.tube_volume_m3, 0.0, 0.0,
+                   base.sensor.scale_y])
     # Which file column drives which bellows of the geometry is not known beforehand (the
     # lab's PLC carries a "bellows order" of 6 permutations): try each, with the pattern
     # turned by up to +-40 deg, on a coarse subsample, and fit from the best.
@@ -252,9 +263,12 @@ def identify_static(pressures_bar: np.ndarray, tilts_deg: np.ndarray, source: st
     p_fit, t_fit = cloud.pressures_bar[fit_index][:, order], cloud.tilts_deg[fit_index]
     # Wide enough that no fit of data1..3 ends on a bound (with 20 N m/rad and -40 all
     # three did: the clouds want a stiffer, more saturating bellows than those allowed).
-    lower = np.array([50.0, -200.0, -20.0, 0.05 * x0[3], 0.0, -60.0, -8.0, -8.0, -0.05, 1e-6])
-    upper = np.array([600.0, 40.0, 20.0, 10.0 * x0[3], 300.0, 60.0, 8.0, 8.0, 0.02, 1e-3])
-    x_scale = np.array([30.0, 5.0, 0.5, 0.5 * x0[3], 1.0, 5.0, 1.0, 1.0, 1e-3, 2e-5])
+    lower = np.array([50.0, -200.0, -20.0, 0.05 * x0[3], 0.0, -60.0, -8.0, -8.0, -0.05, 1e-6,
+                      -20.0, -20.0, 0.7])
+    upper = np.array([600.0, 40.0, 20.0, 10.0 * x0[3], 300.0, 60.0, 8.0, 8.0, 0.02, 1e-3,
+                      20.0, 20.0, 1.3])
+    x_scale = np.array([30.0, 5.0, 0.5, 0.5 * x0[3], 1.0, 5.0, 1.0, 1.0, 1e-3, 2e-5, 2.0, 2.0,
+                        0.05])
 
     def residuals(values: np.ndarray) -> np.ndarray:
         return (static_map_deg(_with(base, values, name), p_fit) - t_fit).reshape(-1)
@@ -289,5 +303,6 @@ def profile_overrides(identified: StaticIdentification, base_name: str) -> dict:
                     "effective_area_m2": p.bellows.effective_area_m2,
                     "area_slope_m2_per_m": p.bellows.area_slope_m2_per_m,
                     "tube_volume_m3": p.bellows.tube_volume_m3},
-        "sensor": {"bias_x_deg": p.sensor.bias_x_deg, "bias_y_deg": p.sensor.bias_y_deg},
+        "sensor": {"bias_x_deg": p.sensor.bias_x_deg, "bias_y_deg": p.sensor.bias_y_deg,
+                   "scale_y": p.sensor.scale_y},
     }
