@@ -24,6 +24,21 @@ longest lever. Per-module leads (each module's tilt extrapolated by its own lag,
 on the plant) were tried on the 6-module training path
 (``examples/paths/training_triangle.yaml``, plant seed 1) and did worse than the one lead:
 tip RMS 2.32 mm against 1.94 mm (the modules' lags are coupled through the chain's dynamics).
+Per-module leads from the declared lags (0.45 s for the base, 0.27 s, 0.2 s above; each
+module's targets taken from the tick that resolved the path that much ahead) did worse too:
+2.17 mm against 1.91 mm on the same training path.
+
+What the one lead leaves on the 6-module chain is not lag but the base module's tilt error
+while it moves: taking each module's measured tilt in turn into the planned tilts, the base
+alone puts 1.46 mm RMS of the tip's 1.92 mm off the training triangle (1.71 of 2.41 mm on the
+40 mm square), most of it an error that grows with the base's tilt change (about 10 % of it:
+its feed-forward and load compensation overshoot the tilt and its weak integrator catches
+up only when the motion stops), the same on the nominal plant (1.49 mm) as on plant seed 1.
+No timing of the reference removes it; feedback of the tip error does (an integral of the
+measured tilts' tool position against the reference on every goal, 1/s: training triangle
+1.93 -> 1.63 mm, the 6-module square 2.41 -> 2.08 mm), but it was not kept: a 20 mm line
+after an approach tracked worse with it (1.43 -> 2.22 mm) and it needs its own handling of
+``command_pose`` streams (whose goals are already extrapolated by the lead).
 """
 
 from __future__ import annotations
