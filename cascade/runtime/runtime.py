@@ -844,6 +844,19 @@ class Chain:
             np.zeros((self.module_count, 2))).translation))
         return math.radians(SETTLE_TILT_DEG) * reach_m * 1e3
 
+    @property
+    def slowest_sway_period_s(self) -> float:
+        """Period of the slowest module sway the load compensation declares [s] (0: none).
+
+        ``2 pi sqrt(I / k)`` of each module's own inertia and the tilt stiffness its sway
+        damping is sized on (DESIGN 3.3a: the nominal chain, never the plant).
+        """
+        lc = self.load_compensation
+        if lc is None or not np.any(lc.sway_stiffness_nm_per_rad > 0.0):
+            return 0.0
+        k = lc.sway_stiffness_nm_per_rad
+        return float(np.max(2.0 * np.pi * np.sqrt(lc.inertia_kg_m2[k > 0] / k[k > 0])))
+
     def _settle(self, timeout_s: float, tolerance_mm: float | None, hold_s: float,
                 window_s: float) -> _Settling:
         if tolerance_mm is None:
@@ -973,7 +986,10 @@ class Chain:
         if self.log is not None:
             self.log.event("goal_start", self.time_s, label=label, goal=_goal_dict(goal),
                            status=_status(result))
-        settling = self._settle(timeout_s, None, hold_s=0.5, window_s=0.2)
+        # Hold at least one period of the chain's slowest declared sway (about 1 s at the base
+        # of 7 modules): a shorter hold took the peak of a decaying post-ramp sway as steady.
+        settling = self._settle(timeout_s, None, hold_s=max(0.5, self.slowest_sway_period_s),
+                                window_s=0.2)
         settled = settling.settled
         # The error is the worst of the settle window's last samples (true tilts), so a
         # swaying chain is not reported by one lucky instant.
