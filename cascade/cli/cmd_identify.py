@@ -5,9 +5,13 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from pneutrunk.cascade.cli import Subcommands
 from pneutrunk.cascade.cli.output import format_table, print_json
+
+if TYPE_CHECKING:
+    from pneutrunk.modules.twin.identify import StaticIdentification
 
 
 def register(subparsers: Subcommands) -> None:
@@ -57,7 +61,6 @@ def run_identify(args: argparse.Namespace) -> int:
     from pneutrunk.modules.twin.identify import (
         IdentifySettings,
         identify_static,
-        profile_overrides,
     )
 
     if args.fit_points < 20 or args.max_evaluations < 5:
@@ -90,7 +93,7 @@ def run_identify(args: argparse.Namespace) -> int:
               f"3.6-12 bar), 5th-order "
               f"polynomial floor {result.floor_rms_deg:.3f} deg\n")
     args.output.parent.mkdir(parents=True, exist_ok=True)
-    args.output.write_text(header + yaml.safe_dump(profile_overrides(result, args.base),
+    args.output.write_text(header + yaml.safe_dump(_written_overrides(result, args.base),
                                                    sort_keys=False))
     summary = {"output": str(args.output), "profile": name, "rows": kept_rows,
                "points": result.points,
@@ -108,3 +111,30 @@ def run_identify(args: argparse.Namespace) -> int:
         print(format_table(("parameter", "value"), rows))
         print(f"\nwrote {args.output}")
     return 0
+
+
+def _written_overrides(result: StaticIdentification, base_name: str) -> dict:
+    """The profile YAML's mapping, its ``base`` a built-in profile.
+
+    A warm start from a shipped identified profile (``--base pneutrunk_m3``) must not name
+    itself as the base (the file would load itself): the file's own base is written instead,
+    with the shipped file's fields the fit does not set.
+    """
+    import yaml
+
+    from pneutrunk.modules.profile.parameters import IDENTIFIED_DIR
+    from pneutrunk.modules.twin.identify import profile_overrides
+
+    shipped = IDENTIFIED_DIR / f"{base_name}.yaml"
+    if not shipped.is_file():
+        return profile_overrides(result, base_name)
+    inherited = yaml.safe_load(shipped.read_text()) or {}
+    root = str(inherited.pop("base", "pneutrunk"))
+    inherited.pop("name", None)
+    out = profile_overrides(result, root)
+    for key, value in inherited.items():
+        if isinstance(value, dict):
+            out[key] = {**value, **out.get(key, {})}
+        else:
+            out.setdefault(key, value)
+    return {"base": out.pop("base"), "name": out.pop("name"), **out}

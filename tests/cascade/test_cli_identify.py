@@ -70,3 +70,22 @@ def test_runs_all_fits_the_contradicting_sweeps_together_and_fits_worse(tmp_path
     summary = json.loads(captured.out)
     assert summary["rows"] == "all rows" and "dropped" not in captured.err
     assert summary["points"] > 0 and summary["floor_rms_deg"] > 0.5
+
+
+def test_a_warm_start_from_a_shipped_fit_writes_a_file_that_loads(tmp_path):
+    from pneutrunk.cascade.cli.cmd_identify import _written_overrides
+    from pneutrunk.modules.profile.parameters import get_profile
+    from pneutrunk.modules.twin.identify import StaticIdentification
+
+    start = get_profile("pneutrunk_m3")
+    refit = dataclasses.replace(start, name="refit", sensor=dataclasses.replace(
+        start.sensor, scale_y=0.95))
+    result = StaticIdentification(refit, {}, 100, 50, 0.5, 0.4, 0.6, 10)
+    written = _written_overrides(result, "pneutrunk_m3")
+    assert written["base"] == "pneutrunk"            # never the file it started from
+    import yaml
+
+    path = tmp_path / "refit.yaml"
+    path.write_text(yaml.safe_dump(written, sort_keys=False))
+    loaded = load_profile(path)
+    assert loaded == refit
