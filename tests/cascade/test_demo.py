@@ -42,6 +42,27 @@ def test_demo_json_every_reachable_goal_reached(capsys, tmp_path) -> None:
         [g["label"] for g in goals]
 
 
+@pytest.mark.parametrize("plant_seed", [None, 1])
+def test_demo_on_the_pneutrunk_s_seven_modules(capsys, plant_seed: int | None) -> None:
+    """examples/chain_7.yaml (the robot's size): every reachable goal within 2 mm, exit 0."""
+    args = ["demo", "--no-viz", "--json", "--config", str(ROOT / "examples" / "chain_7.yaml")]
+    code = main(args + ([] if plant_seed is None else ["--plant-seed", str(plant_seed)]))
+    out = json.loads(capsys.readouterr().out)
+    assert out["modules"] == 7
+    misses = [(g["label"], g["status"], g["position_err_mm"]) for g in out["goals"]
+              if g["expected_reachable"] and not (g["status"] in ("reached", "clamped")
+                                                  and g["position_err_mm"] <= 2.0)]
+    assert misses == [] and code == 0 and out["ok"]
+    # The base modules carry the chain: raised above the configured 9 bar at load.
+    assert out["goals"][0]["stiffness_bar"][0] > 11.0
+
+
+def test_demo_refuses_a_bad_plant_seed(capsys) -> None:
+    assert main(["demo", "--no-viz", "--plant-seed", "-1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--plant-seed" in err[0] and ">= 0" in err[0]
+
+
 def _config(directory: Path, modules: int) -> Path:
     path = directory / f"chain_{modules}.yaml"
     path.write_text(f"name: test_{modules}\nmodule_count: {modules}\n")
