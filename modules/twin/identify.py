@@ -2,7 +2,7 @@
 
 The twin's static map (pressures -> tilts) is its own equilibrium solver
 (:class:`~pneutrunk.modules.physics.statics.StaticSolver`, hysteresis relaxed) plus the tilt
-sensor's zero error. :func:`identify_static` fits, with ``scipy.optimize.least_squares``
+sensors' scale and zero errors. :func:`identify_static` fits, with ``scipy.optimize.least_squares``
 (trust-region reflective, bounded, soft-L1 loss so the clouds' repeat runs do not dominate),
 the parameters that shape that map:
 
@@ -27,13 +27,25 @@ Fitted on the cloud's points with ``|alpha| <= fit_tilt_limit_deg`` and ``P_agr`
 is fitted; the clouds' repeat runs at the same pressures set its size, it stays the base
 profile's).
 
-What this structure misses, measured on data1..3 (the residual of the shipped fits, then
-corrected by least squares with extra terms): per-bellows offsets and gains (affine in the
-pressures) remove 6 / 5 / 25 % of the RMS; the last move's direction per bellows (a proxy
-for hysteresis), under 1 %; any quintic function of the twin's own tilt, 20 / 19 / 38 %; a
-cubic in the tilt and P_agr together, 28 / 24 / 50 %, down to 1.05 / 1.07 / 1.04 times the
-floor. So the map errs in how the tilt per bar changes with P_agr, beyond what the area,
-its slope and the dead volume (eq. 8) give, and 1.25x the floor is not reached.
+What this structure misses, measured (session 5, on the rows the run selection of
+``cascade calibrate`` keeps, floor and twin on the same points). The bellows angles and the
+y sensor's scale took the RMS from 2.04 to 1.44 times the floor on data3 (data1 and data2
+keep only rows that are byte-identical to data3's rows 1332-4914: 1.47x). Still missing:
+
+- The enclosed air's compression stiffness (eq. 8's first term, ``P_abs n A^2 / V``). The
+  fits end at the dead-volume bound (1e-3 m^3) with the area cut about 10x, both of which
+  shrink that term: the clouds' bellows do not stiffen with absolute pressure as a closed
+  chamber does. Physically, at rest the regulators hold the pressure, so the closed-chamber
+  stiffness should not act in the static map; the twin applies it at every time scale (its
+  regulator sets the pressure, flow and volume are not coupled). Letting the term vanish
+  (area or dead volume unbounded, a vectorised copy of this map in an exploration script)
+  reaches 1.31-1.34x on data3, not 1.25x; making it relax with the regulator is a change of
+  the twin's dynamics, not done.
+- Earlier measurement (session 4, before the angles and the scale): a cubic correction in
+  the tilt and P_agr together reached 1.04-1.07x the floor; per-bellows offsets/gains and
+  the sweep direction did not. Per-bellows free-length gains on top of the angles and the
+  scale gain under 1 % (exploration script); a per-axis bending stiffness instead of the
+  sensor scale fits slightly worse (1.35x against 1.31x).
 
 The figure to judge it by is the black-box floor (:func:`polynomial_floor_deg`): the RMS of
 a 5th-order polynomial from the three pressures to the two tilts fitted to the same points,
