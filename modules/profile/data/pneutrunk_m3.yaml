@@ -1,26 +1,25 @@
-# Identified by 'cascade identify data3.xlsx --columns p1_bar,p2_bar,p3_bar,alpha_x_deg,alpha_y_deg,skip --base pneutrunk_m3 --name pneutrunk_m3 --fit-points 150 --max-evaluations 40' (warm start from the session-4 pneutrunk_m3; the bellows angles and the y sensor's scale added) from data3.xlsx (sha256 01928c56b358a7e8..., all rows): static map RMS 0.459 deg on 1792 points (|alpha| <= 10 deg, P_agr 3.6-12 bar), 5th-order polynomial floor 0.318 deg
+# Identified by 'cascade identify --base pneutrunk_m3 --fit-points 150 --max-evaluations 25' (warm start from the previous fit, the area slope and tube volume added) from data3.xlsx (sha256 01928c56b358a7e8...): static map RMS 0.649 deg on 1792 points (|alpha| <= 10 deg, P_agr 3.6-12 bar), 5th-order polynomial floor 0.318 deg
 base: pneutrunk
 name: pneutrunk_m3
 bellows_angles_deg:
-- 116.35422513792054
-- 239.26291612709326
-- 362.9602186787838
+- 119.6776066396565
+- 239.67760663965652
+- 359.6776066396565
 bellows_order:
 - 2
 - 0
 - 1
-bending_stiffness_nm_per_rad: 1.1005713570606201
+bending_stiffness_nm_per_rad: 27.75494105709067
 bellows:
   free_length_coeffs_01mm:
-  - 3.470800270485736
-  - -53.17863547494145
-  - 352.73375610849615
+  - 2.5617408442633547
+  - -41.2407383159894
+  - 335.9360906123703
   - 1200.0
   free_length_scale: 1.0
-  effective_area_m2: 0.0008324843255935611
-  area_slope_m2_per_m: -0.0002930182405424859
-  tube_volume_m3: 0.0009936942606455202
+  effective_area_m2: 0.008761638122894716
+  area_slope_m2_per_m: -0.02566490064576957
+  tube_volume_m3: 0.000326006018752639
 sensor:
-  bias_x_deg: -1.1963371464386066
-  bias_y_deg: -1.3003653360649834
-  scale_y: 0.8528618621900904
+  bias_x_deg: -0.5438541133574295
+  bias_y_deg: -1.5398231525733321
