@@ -47,6 +47,10 @@ def register(subparsers: Subcommands) -> None:
                         help="largest subsample the optimiser uses [points]")
     parser.add_argument("--max-evaluations", type=int, default=60,
                         help="budget of the optimiser [function evaluations]")
+    parser.add_argument("--hold", default="",
+                        help="comma-separated fit parameters kept at the base profile's "
+                             "values, e.g. effective_area_m2,tube_volume_m3 (they set the "
+                             "stiffness scale, which a static cloud hardly sees)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(func=run_identify)
 
@@ -84,7 +88,8 @@ def run_identify(args: argparse.Namespace) -> int:
     base = get_profile(args.base)
     name = args.name or args.output.stem
     settings = IdentifySettings(max_fit_points=args.fit_points,
-                                max_evaluations=args.max_evaluations)
+                                max_evaluations=args.max_evaluations,
+                                held=tuple(n for n in args.hold.split(",") if n))
     result = identify_static(cloud.pressures_bar, cloud.tilts_deg, Path(cloud.source).name,
                              base, name, settings)
     header = (f"# Identified by 'cascade identify' from {Path(cloud.source).name} "

@@ -98,6 +98,9 @@ class IdentifySettings:
         min_points: Fewest points a cloud must have in the selection.
         min_pressure_span_bar: Smallest span every bellows' pressure must cover [bar].
         max_evaluations: Budget of the optimiser (function evaluations).
+        held: Names of :data:`PARAMETERS` kept at the base profile's values (e.g. the
+            effective area and the dead volume, which set the stiffness scale a static cloud
+            hardly sees: only the plate's weight does).
     """
 
     fit_tilt_limit_deg: float = 10.0
@@ -106,6 +109,13 @@ class IdentifySettings:
     min_points: int = 60
     min_pressure_span_bar: float = 2.0
     max_evaluations: int = 60
+    held: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        unknown = sorted(set(self.held) - set(PARAMETERS))
+        if unknown:
+            raise InvalidInputError("held", f"unknown parameters {', '.join(unknown)}; valid: "
+                                    f"{', '.join(PARAMETERS)}")
 
 
 @dataclass(frozen=True)
@@ -282,19 +292,30 @@ def identify_static(pressures_bar: np.ndarray, tilts_deg: np.ndarray, source: st
     x_scale = np.array([30.0, 5.0, 0.5, 0.5 * x0[3], 1.0, 5.0, 1.0, 1.0, 1e-3, 2e-5, 2.0, 2.0,
                         0.05])
 
-    def residuals(values: np.ndarray) -> np.ndarray:
-        return (static_map_deg(_with(base, values, name), p_fit) - t_fit).reshape(-1)
+    free = np.array([n not in settings.held for n in PARAMETERS])
 
-    fit = least_squares(residuals, x0, bounds=(lower, upper), x_scale=x_scale, loss="soft_l1",
-                        f_scale=1.0, max_nfev=settings.max_evaluations, diff_step=1e-3)
+    def full(free_values: np.ndarray) -> np.ndarray:
+        values = x0.copy()
+        values[free] = free_values
+        return values
+
+    def residuals(free_values: np.ndarray) -> np.ndarray:
+        return (static_map_deg(_with(base, full(free_values), name), p_fit)
+                - t_fit).reshape(-1)
+
+    fit = least_squares(residuals, np.clip(x0, lower, upper)[free],
+                        bounds=(lower[free], upper[free]), x_scale=x_scale[free],
+                        loss="soft_l1", f_scale=1.0, max_nfev=settings.max_evaluations,
+                        diff_step=1e-3)
     if not np.all(np.isfinite(fit.x)) or fit.status < 0:
         raise IdentificationError(cloud.source, f"the fit did not converge: {fit.message}")
-    profile = _with(base, fit.x, name)
+    values = full(fit.x)
+    profile = _with(base, values, name)
     p_all, t_all = cloud.pressures_bar[index][:, order], cloud.tilts_deg[index]
     rms = float(np.sqrt(np.mean((static_map_deg(profile, p_all) - t_all) ** 2)))
     base_rms = float(np.sqrt(np.mean((static_map_deg(base, p_all) - t_all) ** 2)))
     return StaticIdentification(
-        profile=profile, parameters=dict(zip(PARAMETERS, (float(v) for v in fit.x),
+        profile=profile, parameters=dict(zip(PARAMETERS, (float(v) for v in values),
                                              strict=True)),
         points=int(index.size), fit_points=int(fit_index.size), rms_deg=rms,
         floor_rms_deg=polynomial_floor_deg(p_all, t_all), base_rms_deg=base_rms,

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from pneutrunk.cascade.cli import main
+from pneutrunk.modules.errors import InvalidInputError
 from pneutrunk.modules.profile.parameters import PNEUTRUNK
 from pneutrunk.modules.twin.identify import (
     IdentificationError,
@@ -89,3 +90,18 @@ def test_cli_twin_statics_writes_the_map_and_refuses_a_bad_row(tmp_path, capsys)
     err = capsys.readouterr().err
     assert "bad.csv" in err and "3" in err and "p2_bar" in err
     assert not out2.exists()
+
+
+def test_held_parameters_keep_the_base_values_and_unknown_names_are_refused():
+    p_geo = _grid()
+    truth = dataclasses.replace(PNEUTRUNK, sensor=dataclasses.replace(
+        PNEUTRUNK.sensor, bias_x_deg=0.4))
+    held = ("effective_area_m2", "tube_volume_m3", "area_slope_m2_per_m")
+    fit = identify_static(p_geo, static_map_deg(truth, p_geo), "synthetic", PNEUTRUNK, "held",
+                          IdentifySettings(max_fit_points=60, max_evaluations=15, held=held))
+    assert fit.profile.bellows.effective_area_m2 == PNEUTRUNK.bellows.effective_area_m2
+    assert fit.profile.bellows.tube_volume_m3 == PNEUTRUNK.bellows.tube_volume_m3
+    assert fit.profile.bellows.area_slope_m2_per_m == PNEUTRUNK.bellows.area_slope_m2_per_m
+    assert fit.parameters["bias_x_deg"] == pytest.approx(0.4, abs=0.1)
+    with pytest.raises(InvalidInputError, match="stiffness_scale"):
+        IdentifySettings(held=("stiffness_scale",))
