@@ -34,8 +34,11 @@ from pneutrunk.cascade.errors import CascadeError
 
 #: Intensity of the disturbance's random walk, as the frequency [rad/s] at which it matches
 #: the sensor noise: the larger, the faster the filter follows what the model misses (and
-#: the more noise it passes). Tuned on random reachable goals of 5- and 7-module chains on
-#: plants 21-22 (never the demo's goals or plants).
+#: the more noise it passes). Tuned on random reachable goals (never the demo's goals or
+#: plants; ``benchmarks/bench_chain_sway.py``): on 7 modules, plant 21, 15 and 20 rad/s held
+#: the chain, 10 let the base sway (35 mm) and 25, 30 and 40 faulted its regulators on
+#: pressure tracking, so the margin is narrow; 20 then held 7 modules on plant 22, 6 on 23
+#: and 5 on 21.
 DISTURBANCE_BANDWIDTH_RAD_S = 20.0
 
 
