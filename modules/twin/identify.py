@@ -28,9 +28,13 @@ is fitted; the clouds' repeat runs at the same pressures set its size, it stays 
 profile's).
 
 What this structure misses, measured (session 5, on the rows the run selection of
-``cascade calibrate`` keeps, floor and twin on the same points). The bellows angles and the
-y sensor's scale took the RMS from 2.04 to 1.44 times the floor on data3 (data1 and data2
-keep only rows that are byte-identical to data3's rows 1332-4914: 1.47x). Still missing:
+``cascade calibrate`` keeps, floor and twin on the same points). With every parameter free,
+the bellows angles and the y sensor's scale took the RMS from 2.04 to 1.44 times the floor on
+data3 (data1 and data2 keep only rows that are byte-identical to data3's rows 1332-4914:
+1.47x), but those fits have a tilt stiffness of 3-6 N m/rad at 1.2-4 bar, against 135-490
+for the session-4 fits: a static cloud pins the ratio of force per bar to stiffness and
+hardly the scale (only the plate's weight sees it), so they were not shipped; ``held`` keeps
+the area, its slope and the dead volume at the base's values. Still missing:
 
 - The enclosed air's compression stiffness (eq. 8's first term, ``P_abs n A^2 / V``). The
   fits end at the dead-volume bound (1e-3 m^3) with the area cut about 10x, both of which

@@ -1,25 +1,27 @@
-# Identified by 'cascade identify --base pneutrunk_m1 --fit-points 150 --max-evaluations 25' (warm start from the previous fit, the area slope and tube volume added) from data1.xlsx (sha256 b86d64d7088736d5...): static map RMS 1.085 deg on 2018 points (|alpha| <= 10 deg, P_agr 3.6-12 bar), 5th-order polynomial floor 0.757 deg
+# Identified by 'cascade identify data1.xlsx --columns p1_bar,p2_bar,p3_bar,alpha_x_deg,alpha_y_deg,skip --base pneutrunk_m3 --name pneutrunk_m1 --fit-points 150 --max-evaluations 40 --hold effective_area_m2,tube_volume_m3,area_slope_m2_per_m' (warm start from the session-4 pneutrunk_m3; the bellows angles and the y sensor's scale added; the stiffness scale held at that fit's) from data1.xlsx (sha256 b86d64d7088736d5..., rows 1332-4913, 4914-4914): static map RMS 0.492 deg on 1692 points (|alpha| <= 10 deg, P_agr 3.6-12 bar), 5th-order polynomial floor 0.318 deg
+# The run selection keeps rows 1332-4914 of data1.xlsx, which are byte-identical to data3.xlsx's rows 1332-4914 (rows 1-1331, this file's own 0-3 bar sweep, contradict them by 3.5-6.2 deg RMS and are dropped), so pneutrunk_m1 and pneutrunk_m2 are the same fit, of data3's module.
 base: pneutrunk
 name: pneutrunk_m1
 bellows_angles_deg:
-- 119.7907497477542
-- 239.7907497477542
-- 359.7907497477542
+- 113.66374621847274
+- 239.11532270543898
+- 364.88544589021876
 bellows_order:
 - 2
 - 0
 - 1
-bending_stiffness_nm_per_rad: 63.51933337755564
+bending_stiffness_nm_per_rad: 72.61567517792368
 bellows:
   free_length_coeffs_01mm:
-  - 0.8855530104092016
-  - -33.915365771923035
-  - 406.981154480933
+  - 3.89946865265886
+  - -64.60414762607823
+  - 508.5816088725066
   - 1200.0
   free_length_scale: 1.0
-  effective_area_m2: 0.007276945514863134
-  area_slope_m2_per_m: -0.02830033073422912
-  tube_volume_m3: 7.072256181144947e-05
+  effective_area_m2: 0.008761638122894716
+  area_slope_m2_per_m: -0.02566490064576957
+  tube_volume_m3: 0.000326006018752639
 sensor:
-  bias_x_deg: -0.2833227899535679
-  bias_y_deg: -1.5632585278931195
+  bias_x_deg: -1.743424056817774
+  bias_y_deg: -0.8914032153914172
+  scale_y: 0.8705054771923201
