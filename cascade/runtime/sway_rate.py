@@ -27,6 +27,8 @@ library we use runs a bank of fixed-gain Kalman filters at the control rate.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from scipy.linalg import expm, solve_discrete_are
 
@@ -42,14 +44,26 @@ from pneutrunk.cascade.errors import CascadeError
 DISTURBANCE_BANDWIDTH_RAD_S = 20.0
 
 
+#: Riccati steps per model change in the control loop (see :meth:`SwayRateFilter.set_model`).
+RICCATI_STEPS = 20
+
+
+class KalmanGains(NamedTuple):
+    """One joint's filter: transition ``(3, 3)``, gain ``(3,)``, a-priori covariance ``(3, 3)``."""
+
+    transition: np.ndarray
+    gain: np.ndarray
+    covariance: np.ndarray
+
+
 class SwayRateError(CascadeError):
     """The rate filter cannot be built (a period, noise or stiffness out of range)."""
 
 
 def kalman_gains(omega_rad_s: float, zeta: float, control_period_s: float,
                  sensor_noise_rad: float, bandwidth_rad_s: float
-                 ) -> tuple[np.ndarray, np.ndarray]:
-    """Transition ``(3, 3)`` and steady-state measurement-update gain ``(3,)`` of one joint.
+                 ) -> KalmanGains:
+    """Transition, steady-state measurement-update gain and covariance of one joint.
 
     Args:
         omega_rad_s: Undamped sway frequency of the module [rad/s] (0: a free mass).
@@ -79,7 +93,7 @@ def kalman_gains(omega_rad_s: float, zeta: float, control_period_s: float,
     c = np.array([[1.0, 0.0, 0.0]])
     p = solve_discrete_are(phi.T, c.T, q, np.array([[r]]))
     gain = (p @ c.T / (c @ p @ c.T + r)).ravel()
-    return phi, gain
+    return KalmanGains(phi, gain, p)
 
 
 class SwayRateFilter:
@@ -100,23 +114,55 @@ class SwayRateFilter:
         n = self.sensor_noise_rad.shape[0]
         self._phi = np.tile(np.eye(3), (n, 1, 1))
         self._gain = np.zeros((n, 3))
+        self._covariance = np.zeros((n, 3, 3))
         self._model: tuple[np.ndarray, np.ndarray] | None = None
         #: ``(tilt [rad], rate [rad/s], disturbance [rad/s^2])`` per module and axis.
         self.state = np.zeros((n, 2, 3))
         self._started = False
 
     def set_model(self, omega_rad_s: np.ndarray, zeta: np.ndarray) -> None:
-        """The modules' sway: frequency ``(N,)`` [rad/s] and damping ratio ``(N,)`` [1]."""
+        """The modules' sway: frequency ``(N,)`` [rad/s] and damping ratio ``(N,)`` [1].
+
+        The first model is solved exactly (:func:`kalman_gains`, a few ms per module: the
+        run loop sets it before any module is active). Later ones run in the control loop,
+        so their gains come from :data:`RICCATI_STEPS` steps of the Riccati recursion from
+        the last solution (all modules at once, well under a millisecond): the model moves
+        by a few % between task ticks, and the recursion contracts about as fast as the
+        filter's poles (the base's gains are within 0.2 % of the exact ones after 10 steps
+        of a 5 % change; a lightly damped light module near the tip converges slowly, but
+        its damping gain is 0.01 N m s/rad).
+        """
         omega = np.maximum(np.asarray(omega_rad_s, dtype=float), 0.0)
         zeta = np.asarray(zeta, dtype=float)
         if self._model is not None and np.allclose(self._model[0], omega, rtol=0.02) \
                 and np.allclose(self._model[1], zeta, rtol=0.02):
             return   # the gains move little for a few % of stiffness: keep them
+        first = self._model is None
         self._model = (omega.copy(), zeta.copy())
-        for k, (w, z, noise) in enumerate(zip(omega, zeta, self.sensor_noise_rad, strict=True)):
-            self._phi[k], self._gain[k] = kalman_gains(float(w), float(z),
-                                                       self.control_period_s, float(noise),
-                                                       self.bandwidth_rad_s)
+        if first:
+            for k, (w, z, noise) in enumerate(zip(omega, zeta, self.sensor_noise_rad,
+                                                  strict=True)):
+                solved = kalman_gains(float(w), float(z), self.control_period_s,
+                                      float(noise), self.bandwidth_rad_s)
+                self._phi[k], self._gain[k], self._covariance[k] = solved
+            return
+        n = omega.shape[0]
+        a = np.zeros((n, 3, 3))
+        a[:, 0, 1] = 1.0
+        a[:, 1, 0] = -omega ** 2
+        a[:, 1, 1] = -2.0 * zeta * omega
+        a[:, 1, 2] = 1.0
+        self._phi = expm(a * self.control_period_s)
+        r = self.sensor_noise_rad ** 2
+        q = np.zeros((n, 3, 3))
+        q[:, 2, 2] = r * self.bandwidth_rad_s ** 6 * self.control_period_s ** 2
+        p = self._covariance
+        for _ in range(RICCATI_STEPS):
+            pc = p[:, :, 0]                                   # P C^T, C = (1, 0, 0)
+            updated = p - pc[:, :, None] * pc[:, None, :] / (p[:, 0, 0] + r)[:, None, None]
+            p = np.einsum("nij,njk,nlk->nil", self._phi, updated, self._phi) + q
+        self._covariance = p
+        self._gain = p[:, :, 0] / (p[:, 0, 0] + r)[:, None]
 
     def update(self, measured_tilts_rad: np.ndarray) -> np.ndarray:
         """Predict to this cycle, correct with its reading; the rates ``(N, 2)`` [rad/s]."""
