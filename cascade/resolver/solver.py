@@ -726,16 +726,16 @@ class Resolver:
         weighted by :data:`_RELIEF_PER_NM`. Goal and relief can then both be met exactly, in
         the chain's redundancy.
         """
-        model, data = self._model, self._data
-        tau = pin.computeGeneralizedGravity(model, data, q)
-        dtau_dq = pin.computeGeneralizedGravityDerivatives(model, data, q)
         tilts = q[self._q_of_tilt].reshape(self.module_count, 2)
+        # The load rule's own gravity torques and sag scan (one implementation of both).
+        tau = self.load.gravity_torques(q)[modules].reshape(-1)
         sag_at_top = self.load.sag_rad(tilts, q)[modules, -1]
         kept = np.minimum(1.0, _RELIEF_SAG_FRACTION * self.load.max_sag_rad
                           / np.maximum(sag_at_top, 1e-300))
+        dtau_dq = pin.computeGeneralizedGravityDerivatives(self._model, self._data, q)
         rows = self.chain.model.tilt_q_index[modules].reshape(-1)
         jacobian = -dtau_dq[rows][:, self._q_of_tilt]
-        excess = tau[rows] * np.repeat(1.0 - kept, 2)
+        excess = tau * np.repeat(1.0 - kept, 2)
         return ErrorTerm(error=np.r_[term.error, excess],
                          jacobian=np.vstack((term.jacobian, jacobian)),
                          row_is_position=np.r_[term.row_is_position,
